@@ -1,0 +1,1 @@
+"""The town world: SUMO network and traffic, ego vehicle, routes, infractions, gymnasium Env."""

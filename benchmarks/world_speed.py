@@ -1,0 +1,97 @@
+"""World speed: env steps/s in `regular` traffic on one core, and where the step time goes.
+
+Usage: python benchmarks/world_speed.py [--steps 4000] [--scenario town01-navigation-dynamic]
+
+Prints progress lines, then as its last line one JSON object:
+  no_camera_steps_per_s  env.step() calls per second without a camera (resets excluded)
+  share_sumo             share of step time in the libsumo session (moveToXY + simulationStep + reads)
+  share_dynamics         share in the ego's bicycle model
+  share_infractions      share in the episode judge (infractions, completion, reward)
+The remainder is observation building and bookkeeping. Target: >= 2000 steps/s.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import sys
+import time
+from collections import defaultdict
+
+import numpy as np
+
+
+def _timed(fn, bucket: dict, key: str):
+    def wrapper(*args, **kwargs):
+        t0 = time.perf_counter()
+        try:
+            return fn(*args, **kwargs)
+        finally:
+            bucket[key] += time.perf_counter() - t0
+    return wrapper
+
+
+def _policy(state: np.ndarray, idx: dict) -> np.ndarray:
+    """A cheap lane follower so the ego really drives through town (pure pursuit, 6 m/s)."""
+    x, y = state[idx["route_x_5m"]], state[idx["route_y_5m"]]
+    steer = -math.atan(2.7 * 2.0 * y / max(x * x + y * y, 1e-6)) / 0.6
+    err = 6.0 - state[idx["speed"]]
+    if state[idx["leader_gap"]] < 8.0 or (state[idx["light_red"]] and state[idx["light_distance"]] < 12.0):
+        err = -10.0
+    return np.array([min(max(steer, -1.0), 1.0), min(max(0.4 * err, 0.0), 1.0), min(max(-0.5 * err, 0.0), 1.0)],
+                    np.float32)
+
+
+def measure_world(scenario: str, steps: int) -> dict[str, float]:
+    import aco_bench.world.env as env_mod
+    from aco_bench.world.env import STATE_INDEX, TownEnv
+
+    env = TownEnv(scenario)
+    bucket: dict[str, float] = defaultdict(float)
+    env.session.step = _timed(env.session.step, bucket, "sumo")
+    env_mod.step_ego = _timed(env_mod.step_ego, bucket, "dynamics")
+    total = 0.0
+    done_steps = 0
+    episode = 0
+    try:
+        while done_steps < steps:
+            obs, _ = env.reset(seed=episode, options={"route": episode % len(env.route_specs)})
+            env.judge.update = _timed(env.judge.update, bucket, "infractions")
+            episode += 1
+            while done_steps < steps:
+                action = _policy(obs["state"], STATE_INDEX)
+                t0 = time.perf_counter()
+                obs, _, term, trunc, _ = env.step(action)
+                total += time.perf_counter() - t0
+                done_steps += 1
+                if term or trunc:
+                    break
+    finally:
+        env.close()
+    return {
+        "no_camera_steps_per_s": round(done_steps / total, 1),
+        "share_sumo": round(bucket["sumo"] / total, 3),
+        "share_dynamics": round(bucket["dynamics"] / total, 3),
+        "share_infractions": round(bucket["infractions"] / total, 3),
+        "episodes": episode,
+        "steps": done_steps,
+    }
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--steps", type=int, default=4000)
+    parser.add_argument("--scenario", default="town01-navigation-dynamic")
+    args = parser.parse_args()
+    if hasattr(os, "sched_setaffinity"):
+        os.sched_setaffinity(0, {sorted(os.sched_getaffinity(0))[0]})  # one core
+    result = {"scenario": args.scenario}
+    print(f"world: {args.steps} steps of {args.scenario} without a camera ...", file=sys.stderr)
+    result.update(measure_world(args.scenario, args.steps))
+    print(json.dumps(result))
+
+
+if __name__ == "__main__":
+    main()
