@@ -191,7 +191,7 @@ class TownEnv(gym.Env):
                     gap = ahead - half_len - 0.5 * a.length
                     if gap < leader_gap:
                         leader_gap, leader_speed = max(gap, 0.0), a.speed
-            elif d < 0.5 * self.ego_params.width + 1.5 and ahead - half_len < ped_gap:
+            elif d < 0.5 * self.ego_params.width + 0.6 and ahead - half_len < ped_gap:
                 ped_gap = max(ahead - half_len, 0.0)
         return leader_gap, leader_speed, ped_gap
 
@@ -232,6 +232,7 @@ class TownEnv(gym.Env):
             "cause": outcome.cause,
             "infractions": outcome.counts,
             "collided_with": outcome.collided_with,
+            "at_fault_collisions": outcome.at_fault_collisions,
             "reward_terms": outcome.reward_terms,
             "applied_action": applied,
             "ego_pose": (self.ego.x, self.ego.y, self.ego.yaw),
@@ -246,6 +247,11 @@ class TownEnv(gym.Env):
     def actors(self) -> list[ActorState]:
         """SUMO vehicles and pedestrians near the ego at the current step (ground truth)."""
         return list(self._actors)
+
+    @property
+    def route_s(self) -> float:
+        """[m] the ego's arc length along the current route."""
+        return self._s
 
 
 ENV_NAMESPACE = "aco_bench"

@@ -60,6 +60,7 @@ class StepOutcome:
     reward: float
     reward_terms: dict[str, float] = field(default_factory=dict)
     collided_with: tuple[str, ...] = ()
+    at_fault_collisions: int = 0  # cumulative: contacts where the moving ego hit an actor ahead of it
 
 
 class EpisodeJudge:
@@ -84,6 +85,7 @@ class EpisodeJudge:
         self.counts = {name: 0 for name in INFRACTIONS}
         self._prev_flags = {name: False for name in INFRACTIONS}
         self._contacts: set[str] = set()
+        self.at_fault = 0
         self._stuck_ref = self.route.start_s
         self._stuck_timer = 0.0
         self.done = False
@@ -99,6 +101,15 @@ class EpisodeJudge:
             if boxes_overlap(mine, footprint(a.x, a.y, a.yaw, a.length, a.width)):
                 (vehicles if a.kind == "vehicle" else pedestrians).append(a.actor_id)
         return vehicles, pedestrians
+
+    @staticmethod
+    def _at_fault(ego: EgoState, other: ActorState) -> bool:
+        """The ego caused a contact if it was moving and the other actor's centre lay within 60°
+        of its heading (it drove into something in front, rather than being hit from the side or
+        behind)."""
+        dx, dy = other.x - ego.x, other.y - ego.y
+        norm = math.hypot(dx, dy) or 1e-6
+        return ego.speed > 0.5 and (dx * math.cos(ego.yaw) + dy * math.sin(ego.yaw)) / norm > math.cos(math.radians(60))
 
     def _off_road(self, ego: EgoState) -> bool:
         # Corners pulled in by 0.2 m so that brushing a lane edge is not off-road.
@@ -146,6 +157,7 @@ class EpisodeJudge:
         new_contacts = set(veh_hits) | set(ped_hits)
         for aid in new_contacts - self._contacts:
             self.counts["collision_vehicle" if aid in veh_hits else "collision_pedestrian"] += 1
+            self.at_fault += self._at_fault(ego, next(a for a in actors if a.actor_id == aid))
         self._contacts = new_contacts
         for name in ("off_road", "opposite_lane", "off_route", "stuck"):
             if flags[name] and not self._prev_flags[name]:
@@ -179,7 +191,7 @@ class EpisodeJudge:
         terms = self._reward_terms(ego, proj, progress, success, terminated and not success)
         return StepOutcome(flags, dict(self.counts), float(min(max(completion, 0.0), 1.0)), dist_goal, success,
                            terminated, truncated, cause, float(sum(terms.values())), terms,
-                           tuple(sorted(new_contacts)))
+                           tuple(sorted(new_contacts)), self.at_fault)
 
     def _reward_terms(self, ego: EgoState, proj: Projection, progress: float, success: bool,
                       failed: bool) -> dict[str, float]:

@@ -63,8 +63,10 @@ class Route:
 
     def __init__(self, edges: Sequence[str], points: np.ndarray, commands: list[tuple[float, float, Command]],
                  lights: list[TrafficLightStop], start_s: float, goal_s: float, junctions: list[tuple[float, float]],
-                 speed_limits: list[tuple[float, float]]):
+                 speed_limits: list[tuple[float, float]], junction_major: list[bool] | None = None):
         self.edges = tuple(edges)
+        #: per junction: True where the route has right of way (major link or signalised)
+        self.junction_major = junction_major if junction_major is not None else [True] * len(junctions)
         self.speed_limits = speed_limits  # (s_from [m], limit [m/s]) per lane, in route order
         self.points = points
         seg = np.diff(points, axis=0)
@@ -205,6 +207,7 @@ def build_route(network: TownNetwork, edges: Sequence[str], start_pos: float, go
     commands: list[tuple[float, float, Command]] = []
     lights: list[TrafficLightStop] = []
     junctions: list[tuple[float, float]] = []
+    junction_major: list[bool] = []
 
     def cur_len() -> float:
         if len(pts) < 2:
@@ -221,6 +224,7 @@ def build_route(network: TownNetwork, edges: Sequence[str], start_pos: float, go
         pts.extend(_internal_shape(network, conn))
         s_out = cur_len()
         junctions.append((s_in, s_out))
+        junction_major.append(bool(conn.getTLSID()) or conn.getState() == "M")
         from_edge = lane.getEdge()
         choices = {e for e in from_edge.getOutgoing() if e.getFunction() == "" and e.allows("passenger")
                    and e.getToNode() != from_edge.getFromNode()}
@@ -245,4 +249,4 @@ def build_route(network: TownNetwork, edges: Sequence[str], start_pos: float, go
     if goal_s <= start_s:
         raise ConfigError(f"route {edges[0]}@{start_pos} → {edges[-1]}@{goal_pos}: goal is not ahead of the start")
     speed_limits = [(s0, float(lane.getSpeed())) for s0, (lane, _) in zip(lane_start_s, chain)]
-    return Route(edges, points, commands, lights, start_s, goal_s, junctions, speed_limits)
+    return Route(edges, points, commands, lights, start_s, goal_s, junctions, speed_limits, junction_major)

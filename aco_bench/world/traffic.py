@@ -99,7 +99,9 @@ class SumoSession:
             "--step-length", str(STEP_LENGTH), "--seed", str(int(seed)),
             "--no-step-log", "true", "--no-warnings", "true", "--duration-log.disable", "true",
             "--collision.action", "none",  # collisions are judged by aco-bench, not SUMO
-            "--time-to-teleport", "120", "--ignore-route-errors", "true",
+            # Background vehicles jammed for 25 s are teleported: it resolves the gridlocks that
+            # remote-controlled egos can cause at junctions before the 30 s stuck rule fires.
+            "--time-to-teleport", "25", "--ignore-route-errors", "true",
             "--default.action-step-length", "0.1",
             "--pedestrian.model", "striping",
         ]
