@@ -69,7 +69,8 @@ class PIDExpert:
         self._wait_s = 0.0
         self.last_target_speed = 0.0
 
-    def reset(self) -> None:
+    def reset(self, seed: int | None = None) -> None:
+        """Clear the controllers' memory (the clean expert is deterministic: ``seed`` is unused)."""
         self._lat.reset()
         self._lon.reset()
         self._wait_s = 0.0

@@ -25,7 +25,7 @@ from aco_bench.utils.io import atomic_path, content_hash
 from aco_bench.world.scenario import GeneratedNetwork, TownSpec
 
 #: Version of the generation recipe below; bump it when the netgenerate call changes.
-_RECIPE = 2
+_RECIPE = 3
 RASTER_RES = 0.2  # [m] cell size of the drivable-area map
 
 
@@ -68,7 +68,8 @@ def _netgenerate_args(gen: GeneratedNetwork) -> list[str]:
             args.append("--rand.grid")
     args += [f"--default.lanenumber={gen.lanes_per_direction}", f"--default.speed={gen.speed_limit}",
              "--default-junction-type=priority", "--no-turnarounds",
-             f"--default.junctions.radius={gen.junction_radius}", "--no-warnings"]
+             f"--default.junctions.radius={gen.junction_radius}", f"--tls.cycle.time={gen.tls_cycle_s:g}",
+             "--no-warnings"]
     if gen.sidewalks:
         args.append("--sidewalks.guess")
     if gen.crossings:

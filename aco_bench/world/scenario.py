@@ -85,6 +85,9 @@ class GeneratedNetwork(StrictModel):
     #: ``four_way``: traffic lights at junctions with four or more incoming roads, priority
     #: junctions elsewhere (T-junctions); ``none``: priority junctions only.
     traffic_lights: Literal["four_way", "none"] = "four_way"
+    #: Signal cycle length; SUMO's 90 s default makes red waits longer than CoRL2017's time limit
+    #: allows on short routes (CARLA's town lights cycle in well under a minute).
+    tls_cycle_s: float = pydantic.Field(default=40.0, ge=10.0, le=300.0)  # [s]
     junction_radius: float = pydantic.Field(default=6.0, gt=0, le=50)  # [m] turning radius
 
 

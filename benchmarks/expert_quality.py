@@ -1,0 +1,58 @@
+"""Expert quality: the clean PID expert on the test town under the test weathers, regular traffic,
+all four CoRL2017 suites (25 routes each). Prints a markdown table, then one JSON line.
+
+Usage: python benchmarks/expert_quality.py [--density regular] [--seed 0]
+
+The expert reads the privileged state (and ground truth), never the image, so it runs without a
+camera; the weather is still drawn and recorded per episode.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from collections import Counter
+
+from aco_bench.evaluate.runner import evaluate_suite
+from aco_bench.expert import PIDExpert, load_expert_settings
+from aco_bench.world.env import TownEnv
+
+SUITES = ("town02-straight", "town02-one-turn", "town02-navigation", "town02-navigation-dynamic")
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser()
+    parser.add_argument("--density", default="regular")
+    parser.add_argument("--seed", type=int, default=0)
+    args = parser.parse_args()
+    settings = load_expert_settings()
+    rows, summary = [], {}
+    for scenario in SUITES:
+        env = TownEnv(scenario, camera=None, density=args.density)
+        try:
+            records = evaluate_suite(env, PIDExpert(settings, env), args.seed)
+        finally:
+            env.close()
+        errors = [r.error for r in records if r.error]
+        if errors:
+            print(f"{scenario}: {len(errors)} episodes failed with an error, the first:\n{errors[0]}")
+        n = len(records)
+        succ = sum(r.success for r in records)
+        causes = Counter(r.cause for r in records if not r.success)
+        infr = Counter()
+        for r in records:
+            infr.update({k: v for k, v in r.infractions.items() if v})
+        fault = sum(r.at_fault_collisions for r in records)
+        rows.append(f"| {scenario} | {args.density} | {succ}/{n} ({100 * succ / n:.0f} %) | "
+                    f"{sum(r.route_completion for r in records) / n:.3f} | {fault} | "
+                    f"{dict(infr) or '-'} | {dict(causes) or '-'} |")
+        summary[scenario] = {"success_rate": succ / n, "at_fault_collisions": fault, "infractions": dict(infr)}
+    print("| scenario | traffic | success | route completion | at-fault collisions | infractions (events) | failures |")
+    print("| --- | --- | --- | --- | --- | --- | --- |")
+    print("\n".join(rows))
+    total = sum(v["success_rate"] for v in summary.values()) / len(summary)
+    print(json.dumps({"expert_success_rate": round(total, 4), "suites": summary}))
+
+
+if __name__ == "__main__":
+    main()
