@@ -1,13 +1,16 @@
 """World speed: env steps/s in `regular` traffic on one core, and where the step time goes.
 
-Usage: python benchmarks/world_speed.py [--steps 4000] [--scenario town01-navigation-dynamic]
+Usage: python benchmarks/world_speed.py [--steps 4000] [--camera-steps 600] [--scenario town01-navigation-dynamic]
 
 Prints progress lines, then as its last line one JSON object:
   no_camera_steps_per_s  env.step() calls per second without a camera (resets excluded)
-  share_sumo             share of step time in the libsumo session (moveToXY + simulationStep + reads)
+  share_sumo             share of that step time in the libsumo session (moveToXY + simulationStep + reads)
   share_dynamics         share in the ego's bicycle model
   share_infractions      share in the episode judge (infractions, completion, reward)
-The remainder is observation building and bookkeeping. Target: >= 2000 steps/s.
+  camera_steps_per_s     env.step() per second with the 88x200 TinyRenderer camera, same traffic
+  raw_render_fps         only getCameraImage of the same scene in a loop (the physical limit)
+  camera_vs_render       camera_steps_per_s / raw_render_fps
+Targets: >= 2000 steps/s without a camera; >= 100 with it, and >= 0.7 x the raw render rate.
 """
 
 from __future__ import annotations
@@ -48,7 +51,7 @@ def measure_world(scenario: str, steps: int) -> dict[str, float]:
     import aco_bench.world.env as env_mod
     from aco_bench.world.env import STATE_INDEX, TownEnv
 
-    env = TownEnv(scenario)
+    env = TownEnv(scenario, camera=None)
     bucket: dict[str, float] = defaultdict(float)
     env.session.step = _timed(env.session.step, bucket, "sumo")
     env_mod.step_ego = _timed(env_mod.step_ego, bucket, "dynamics")
@@ -80,9 +83,38 @@ def measure_world(scenario: str, steps: int) -> dict[str, float]:
     }
 
 
+def measure_camera(scenario: str, steps: int) -> dict[str, float]:
+    from aco_bench.world.env import STATE_INDEX, TownEnv
+    from aco_bench.world.scene import measure_raw_render_fps
+
+    env = TownEnv(scenario)
+    total, done_steps, episode, raw = 0.0, 0, 0, []
+    try:
+        while done_steps < steps:
+            obs, _ = env.reset(seed=episode, options={"route": episode % len(env.route_specs)})
+            episode += 1
+            while done_steps < steps:
+                action = _policy(obs["state"], STATE_INDEX)
+                t0 = time.perf_counter()
+                obs, _, term, trunc, _ = env.step(action)
+                total += time.perf_counter() - t0
+                done_steps += 1
+                if done_steps % 200 == 100:  # the same scene, as the env sees it, rendered raw
+                    raw.append(measure_raw_render_fps(env.scene, n=50))
+                if term or trunc:
+                    break
+    finally:
+        env.close()
+    cam = done_steps / total
+    raw_fps = float(np.median(raw))
+    return {"camera_steps_per_s": round(cam, 1), "raw_render_fps": round(raw_fps, 1),
+            "camera_vs_render": round(cam / raw_fps, 3)}
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--steps", type=int, default=4000)
+    parser.add_argument("--camera-steps", type=int, default=600)
     parser.add_argument("--scenario", default="town01-navigation-dynamic")
     args = parser.parse_args()
     if hasattr(os, "sched_setaffinity"):
@@ -90,6 +122,8 @@ def main() -> None:
     result = {"scenario": args.scenario}
     print(f"world: {args.steps} steps of {args.scenario} without a camera ...", file=sys.stderr)
     result.update(measure_world(args.scenario, args.steps))
+    print(f"camera: {args.camera_steps} steps with the 88x200 camera ...", file=sys.stderr)
+    result.update(measure_camera(args.scenario, args.camera_steps))
     print(json.dumps(result))
 
 

@@ -58,17 +58,18 @@ def _equal(a, b) -> bool:
 def test_same_seed_same_actions_identical_trajectories() -> None:
     env = TownEnv("town01-navigation-dynamic")
     try:
-        first = _rollout(env, seed=11, steps=150)
-        second = _rollout(env, seed=11, steps=150)
-        other = _rollout(env, seed=12, steps=150)
+        first = _rollout(env, seed=11, steps=80)
+        second = _rollout(env, seed=11, steps=80)
+        other = _rollout(env, seed=12, steps=80)
     finally:
         env.close()
-    assert _equal(first, second)
+    assert _equal(first, second)  # observations include the camera images: byte-identical
+    assert "image" in first[1][0] and first[1][0]["image"].dtype == np.uint8
     assert not _equal(first, other)
 
 
 def _drive_route(scenario: str, route: int, seed: int = 0, max_steps: int = 3000):
-    env = TownEnv(scenario)
+    env = TownEnv(scenario, camera=None)
     try:
         obs, info = env.reset(seed=seed, options={"route": route})
         completions, infos = [], []
@@ -97,7 +98,7 @@ def test_clean_drive_reaches_goal_without_infractions(scenario: str, route: int)
 
 
 def test_out_of_range_action_is_clipped_and_recorded() -> None:
-    env = TownEnv("town01-straight")
+    env = TownEnv("town01-straight", camera=None)
     try:
         env.reset(seed=0)
         _, _, _, _, info = env.step(np.array([3.0, 7.0, -2.0]))
@@ -113,8 +114,8 @@ def test_out_of_range_action_is_clipped_and_recorded() -> None:
 
 
 def test_second_simulation_in_one_process_fails_loudly() -> None:
-    first = TownEnv("town01-straight")
-    second = TownEnv("town01-straight")
+    first = TownEnv("town01-straight", camera=None)
+    second = TownEnv("town01-straight", camera=None)
     try:
         first.reset(seed=0)
         from aco_bench.errors import SimulatorError

@@ -35,7 +35,7 @@ def _run(env: TownEnv, obs, policy, steps: int):
 
 def test_collision_with_parked_vehicle_counted_and_ends_nocrash_episode(tmp_path: Path) -> None:
     for scenario, ends in (("town01-straight", False), (_scenario_file(tmp_path, "nocrash"), True)):
-        env = TownEnv(scenario)
+        env = TownEnv(scenario, camera=None)
         try:
             obs, _ = env.reset(seed=0, options={"route": 0})
             edge = env.route.edges[0]
@@ -55,7 +55,7 @@ def test_collision_with_parked_vehicle_counted_and_ends_nocrash_episode(tmp_path
 
 
 def test_off_road_when_steering_off_the_lane() -> None:
-    env = TownEnv("town01-straight")
+    env = TownEnv("town01-straight", camera=None)
     try:
         obs, _ = env.reset(seed=0, options={"route": 0})
         _, infos = _run(env, obs, lambda o: np.array([0.6, 0.5, 0.0], np.float32), 120)
@@ -68,7 +68,7 @@ def test_off_road_when_steering_off_the_lane() -> None:
 
 
 def test_wrong_way_in_the_opposite_lane() -> None:
-    env = TownEnv("town01-straight")
+    env = TownEnv("town01-straight", camera=None)
     try:
         obs, _ = env.reset(seed=0, options={"route": 0})
         _, infos = _run(env, obs, lambda o: pursuit_action(o, 4.0), 20)
@@ -99,7 +99,7 @@ def _force(tls_id: str, char: str) -> None:
 
 
 def test_running_a_red_light_and_waiting_at_one() -> None:
-    env = TownEnv("town01-navigation")
+    env = TownEnv("town01-navigation", camera=None)
     try:
         k = _route_with_light(env)
         # 1) Blind driver, light held red: a red-light infraction when crossing the stop line.
@@ -132,7 +132,7 @@ def test_running_a_red_light_and_waiting_at_one() -> None:
 
 
 def test_standing_still_is_stuck_after_30_s() -> None:
-    env = TownEnv("town01-straight")
+    env = TownEnv("town01-straight", camera=None)
     try:
         obs, _ = env.reset(seed=0, options={"route": 0})
         _, infos = _run(env, obs, lambda o: BRAKE, 400)
@@ -144,7 +144,7 @@ def test_standing_still_is_stuck_after_30_s() -> None:
 
 
 def test_sumo_traffic_brakes_behind_a_stopped_ego() -> None:
-    env = TownEnv("town01-straight")
+    env = TownEnv("town01-straight", camera=None)
     try:
         obs, _ = env.reset(seed=0, options={"route": 0})
         start = env.network.net.getEdge(env.route.edges[0])
@@ -169,7 +169,7 @@ def test_sumo_traffic_brakes_behind_a_stopped_ego() -> None:
 
 
 def test_commands_switch_before_junctions() -> None:
-    env = TownEnv("town01-one-turn")
+    env = TownEnv("town01-one-turn", camera=None)
     try:
         obs, _ = env.reset(seed=0, options={"route": 0})
         route = env.route

@@ -98,7 +98,7 @@ def test_unreachable_route_is_an_error(tmp_path: Path) -> None:
     _write(tmp_path / "two.yaml", f"name: two\nnet_file: {net.name}\nroutes:\n  straight:\n"
            "  - {start: ab, start_pos: 10, goal: cd, goal_pos: 100}\n")
     path = _write(tmp_path / "s.yaml", SCENARIO.format(name="s", town="two.yaml", density="empty"))
-    env = TownEnv(path)
+    env = TownEnv(path, camera=None)
     try:
         with pytest.raises(ConfigError, match="'ab' to 'cd' is unreachable"):
             env.reset(seed=0)
@@ -106,7 +106,7 @@ def test_unreachable_route_is_an_error(tmp_path: Path) -> None:
         env.close()
     _write(tmp_path / "two.yaml", f"name: two\nnet_file: {net.name}\nroutes:\n  straight:\n"
            "  - {start: zz, start_pos: 10, goal: cd, goal_pos: 100}\n")
-    env = TownEnv(path)
+    env = TownEnv(path, camera=None)
     try:
         with pytest.raises(ConfigError, match="start edge 'zz' is not a road"):
             env.reset(seed=0)
@@ -115,7 +115,7 @@ def test_unreachable_route_is_an_error(tmp_path: Path) -> None:
 
 
 def test_unknown_reset_option_and_route_index() -> None:
-    env = TownEnv("town01-straight")
+    env = TownEnv("town01-straight", camera=None)
     try:
         with pytest.raises(ValueError, match="unknown reset option"):
             env.reset(seed=0, options={"weathr": "x"})

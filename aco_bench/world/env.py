@@ -1,13 +1,15 @@
 """The town world as a gymnasium environment.
 
-Observation (dict): ``speed`` (1,) [m/s]; ``command`` (int, :class:`~aco_bench.world.route.Command`);
+Observation (dict): ``image`` (H, W, 3) uint8 from the ego camera (absent with ``camera=None``);
+``speed`` (1,) [m/s]; ``command`` (int, :class:`~aco_bench.world.route.Command`);
 ``state`` (len(STATE_FIELDS),) float32 — ego pose, route look-ahead points, leader gap, next
 traffic light — the privileged vector the expert drives from. Action: ``Box([-1,0,0],[1,1,1])`` =
 steer (positive right), throttle, brake; out-of-range values are clipped, and the clipped value is
 what is applied and reported in ``info["applied_action"]``.
 
 ``reset(seed=S)`` makes the episode reproducible: the route (unless ``options["route"]`` names
-one), SUMO's seed and the traffic all derive from ``S``.
+one), the weather (unless ``options["weather"]`` or the ``weather`` argument names one; drawn from
+the scenario's weather split), SUMO's seed, the traffic and the rain streaks all derive from ``S``.
 """
 
 from __future__ import annotations
@@ -19,6 +21,8 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
+from aco_bench.errors import ConfigError
+from aco_bench.world.camera import CameraConfig
 from aco_bench.world.ego import EgoParams, EgoState, clip_action, step_ego
 from aco_bench.world.infractions import EpisodeJudge, StepOutcome
 from aco_bench.world.network import TownNetwork, town_network_path
@@ -26,6 +30,7 @@ from aco_bench.world.route import Command, Route, build_route
 from aco_bench.world.scenario import INFRACTIONS, Scenario, load_scenario
 from aco_bench.world.traffic import STEP_LENGTH, SumoSession
 from aco_bench.world.types import ActorState
+from aco_bench.world.weather import WeatherSpec, load_weather, weathers_for_split
 
 LOOKAHEAD_M = (2.0, 5.0, 10.0, 20.0, 30.0)  # [m] route points given in the ego frame
 LEADER_RANGE_M = 50.0
@@ -66,22 +71,45 @@ def _light_class(ch: str | None) -> int:
 class TownEnv(gym.Env):
     """A SUMO town driven by one ego car; see the module docstring for the contract."""
 
-    metadata = {"render_modes": [], "render_fps": int(round(1.0 / STEP_LENGTH))}
+    metadata = {"render_modes": ["rgb_array"], "render_fps": int(round(1.0 / STEP_LENGTH))}
 
-    def __init__(self, scenario: str | Scenario = "town01-navigation", *, cache_dir: str | Path | None = None,
-                 ego_params: EgoParams = EgoParams()):
+    def __init__(self, scenario: str | Scenario = "town01-navigation", *, camera: CameraConfig | None = CameraConfig(),
+                 renderer: str = "tiny", weather: str | None = None, density: str | None = None,
+                 cache_dir: str | Path | None = None, ego_params: EgoParams = EgoParams(),
+                 render_mode: str | None = None):
+        """``camera=None`` gives a state-only world (no pybullet); ``weather`` fixes one preset for
+        every episode; ``density`` overrides the scenario's traffic density (empty/regular/dense)."""
         super().__init__()
         self.scenario = scenario if isinstance(scenario, Scenario) else load_scenario(scenario)
-        self.network = TownNetwork(town_network_path(self.scenario.town, self.scenario.town_dir,
-                                                     None if cache_dir is None else Path(cache_dir)))
+        cache = None if cache_dir is None else Path(cache_dir)
+        self.network = TownNetwork(town_network_path(self.scenario.town, self.scenario.town_dir, cache))
         self.route_specs = self.scenario.routes()
+        if density is not None and density not in self.scenario.town.densities:
+            raise ConfigError(f"unknown density '{density}'; known: {', '.join(self.scenario.town.densities)}")
+        self.density_name = density or self.scenario.spec.density
         self.ego_params = ego_params
+        if render_mode not in (None, "rgb_array"):
+            raise ConfigError(f"unknown render_mode '{render_mode}'; known: rgb_array")
+        self.render_mode = render_mode
+        self.weathers = weathers_for_split(self.scenario.spec.weathers)
+        self._fixed_weather: WeatherSpec | None = load_weather(weather) if weather is not None else None
+        self.weather: WeatherSpec | None = self._fixed_weather
+        self.camera = camera
+        self.scene = None
+        if camera is not None:
+            from aco_bench.world.scene import TownScene  # pybullet only when a camera is asked for
+
+            self.scene = TownScene(self.network, camera, renderer=renderer, seed=0, cache_dir=cache)
+        self.renderer_name = self.scene.renderer_name if self.scene is not None else "none"
         self.session = SumoSession(self.network)
-        self.observation_space = gym.spaces.Dict({
+        spaces = {
             "speed": gym.spaces.Box(0.0, np.inf, (1,), np.float32),
             "command": gym.spaces.Discrete(len(Command)),
             "state": gym.spaces.Box(-np.inf, np.inf, (len(STATE_FIELDS),), np.float32),
-        })
+        }
+        if camera is not None:
+            spaces["image"] = gym.spaces.Box(0, 255, (camera.height, camera.width, 3), np.uint8)
+        self.observation_space = gym.spaces.Dict(spaces)
         self.action_space = gym.spaces.Box(np.array([-1, 0, 0], np.float32), np.array([1, 1, 1], np.float32))
         self._routes: dict[int, Route] = {}
         self.route: Route | None = None
@@ -91,6 +119,7 @@ class TownEnv(gym.Env):
         self._s = 0.0
         self._actors: list[ActorState] = []
         self._light_char: str | None = None
+        self._image: np.ndarray | None = None
         self.last_outcome: StepOutcome | None = None
 
     # ------------------------------------------------------------------ episode
@@ -105,14 +134,22 @@ class TownEnv(gym.Env):
         super().reset(seed=seed)
         options = dict(options or {})
         route_index = options.pop("route", None)
+        weather_name = options.pop("weather", None)
         if options:
-            raise ValueError(f"unknown reset option(s): {sorted(options)}; known: route")
+            raise ValueError(f"unknown reset option(s): {sorted(options)}; known: route, weather")
         if route_index is None:
             route_index = int(self.np_random.integers(len(self.route_specs)))
         if not 0 <= int(route_index) < len(self.route_specs):
             raise ValueError(f"route index {route_index} out of range: the suite has {len(self.route_specs)} routes")
         self.route_index = int(route_index)
         sumo_seed = int(self.np_random.integers(0, 2**31 - 1))
+        scene_seed = int(self.np_random.integers(0, 2**31 - 1))
+        if weather_name is not None:
+            self.weather = load_weather(str(weather_name))
+        elif self._fixed_weather is not None:
+            self.weather = self._fixed_weather
+        else:
+            self.weather = load_weather(self.weathers[int(self.np_random.integers(len(self.weathers)))])
         self.session.start(sumo_seed)
         self.route = self._route(self.route_index)
         x, y = self.route.start
@@ -120,7 +157,7 @@ class TownEnv(gym.Env):
         self.ego = EgoState(x, y, yaw)
         spec = self.route_specs[self.route_index]
         self.session.insert_ego(self.route.edges, spec.start_pos, self.ego.pose)
-        density = self.scenario.density
+        density = self.scenario.town.densities[self.density_name]
         self.session.populate(density.vehicles, density.pedestrians)
         self.session.refresh_context()
         self.judge = EpisodeJudge(self.route, self.scenario.suite, self.network, self.scenario.spec.reward,
@@ -129,10 +166,14 @@ class TownEnv(gym.Env):
         self._actors = self.session.actors
         self._light_char = self._next_light_char()
         self.last_outcome = None
+        if self.scene is not None:
+            self.scene.reset(scene_seed)
+            self.scene.set_weather(self.weather)
         obs = self._observation()
         info = {"route_index": self.route_index, "route_length_m": self.route.length,
                 "time_limit_s": self.judge.time_limit, "sumo_seed": sumo_seed,
-                "scenario": self.scenario.name, "pedestrians_supported": self.session.pedestrians_supported}
+                "scenario": self.scenario.name, "pedestrians_supported": self.session.pedestrians_supported,
+                "weather": self.weather.name, "density": self.density_name, "renderer": self.renderer_name}
         return obs, info
 
     def step(self, action):
@@ -156,6 +197,12 @@ class TownEnv(gym.Env):
 
     def close(self) -> None:
         self.session.close()
+        if self.scene is not None:
+            self.scene.close()
+
+    def render(self) -> np.ndarray | None:
+        """The last camera image (``render_mode='rgb_array'``), or None without a camera."""
+        return None if self._image is None else self._image.copy()
 
     # ------------------------------------------------------------------ observation
     def _next_light_char(self) -> str | None:
@@ -216,7 +263,12 @@ class TownEnv(gym.Env):
             route.speed_limit_at(self._s), leader_gap, leader_speed, ped_gap, *onehot, light_dist,
             max(route.goal_s - self._s, 0.0), 1.0 if route.in_junction(self._s) else 0.0,
         ], dtype=np.float32)
-        return {"speed": np.array([ego.speed], np.float32), "command": int(route.command_at(self._s)), "state": state}
+        obs = {"speed": np.array([ego.speed], np.float32), "command": int(route.command_at(self._s)), "state": state}
+        if self.scene is not None:
+            self.scene.update(ego.pose, self._actors, self.session.all_traffic_light_states())
+            self._image = self.scene.render()
+            obs["image"] = self._image
+        return obs
 
     def _info(self, outcome: StepOutcome, applied: np.ndarray, proj) -> dict[str, Any]:
         assert self.ego is not None and self.judge is not None and self.route is not None
@@ -237,6 +289,7 @@ class TownEnv(gym.Env):
             "applied_action": applied,
             "ego_pose": (self.ego.x, self.ego.y, self.ego.yaw),
             "route_index": self.route_index,
+            "weather": self.weather.name if self.weather is not None else None,
         }
         for name in INFRACTIONS:
             info[name] = outcome.flags[name]

@@ -27,7 +27,7 @@ from aco_bench.world.types import ActorState, Pose2D
 
 EGO_ID = "ego"
 STEP_LENGTH = 0.1  # [s] SUMO step = env step (10 Hz control)
-CONTEXT_RADIUS = 80.0  # [m] actors reported around the ego every step
+CONTEXT_RADIUS = 100.0  # [m] actors reported around the ego every step (camera culls beyond)
 TOP_UP_EVERY = 10  # [steps] how often background traffic is topped up
 
 #: Background vehicle types: (name, length [m], width [m], height [m]).
