@@ -24,6 +24,7 @@ from aco_bench.expert import NoisyExpert, PIDExpert, load_expert_settings
 from aco_bench.paths import run_root
 from aco_bench.utils.io import content_hash
 from aco_bench.world.camera import CameraConfig
+from aco_bench.envs import make_env
 from aco_bench.world.env import TownEnv
 from aco_bench.world.scenario import INFRACTIONS, load_scenario
 from aco_bench.world.weather import weathers_for_split
@@ -134,7 +135,7 @@ def collect_demos(request: DemoRequest, run_dir: str | os.PathLike[str] | None =
     if not todo:
         bar.close()
         return folder
-    env = TownEnv(scen, camera=request.camera, density=request.density)
+    env = make_env(scen, camera=request.camera, density=request.density)
     try:
         expert = NoisyExpert(PIDExpert(settings, env), settings.noise)
         for i in todo:

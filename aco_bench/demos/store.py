@@ -27,6 +27,7 @@ rewritten atomically after each episode, so a killed run leaves a valid, shorter
 
 from __future__ import annotations
 
+import io
 import json
 from dataclasses import asdict, dataclass
 from pathlib import Path
@@ -65,21 +66,29 @@ def episode_name(i: int) -> str:
 
 
 def write_episode(path: Path, arrays: dict[str, np.ndarray], attrs: dict[str, Any]) -> None:
-    """Write one episode atomically (temporary name + rename)."""
+    """Write one episode atomically (temporary name + rename).
+
+    The HDF5 file is built in memory and written with one plain file write: a full disk then fails
+    in Python's ``write`` (cleanly, with nothing left behind), never inside libhdf5, whose half-closed
+    file handles would otherwise crash the interpreter at exit.
+    """
     T = len(arrays["speed"])
+    buffer = io.BytesIO()
+    with h5py.File(buffer, "w") as f:
+        for name, arr in arrays.items():
+            arr = np.asarray(arr)
+            if len(arr) != T:
+                raise ValueError(f"{name}: {len(arr)} rows, expected {T}")
+            if name == "image":
+                f.create_dataset(name, data=arr, chunks=(1, *arr.shape[1:]), compression="gzip",
+                                 compression_opts=1, shuffle=True)
+            else:
+                f.create_dataset(name, data=arr)
+        for key, value in {"format": FORMAT, "transitions": T, **attrs}.items():
+            f.attrs[key] = value if not isinstance(value, (dict, list)) else json.dumps(value)
     with atomic_path(path) as tmp:
-        with h5py.File(tmp, "w") as f:
-            for name, arr in arrays.items():
-                arr = np.asarray(arr)
-                if len(arr) != T:
-                    raise ValueError(f"{name}: {len(arr)} rows, expected {T}")
-                if name == "image":
-                    f.create_dataset(name, data=arr, chunks=(1, *arr.shape[1:]), compression="gzip",
-                                     compression_opts=1, shuffle=True)
-                else:
-                    f.create_dataset(name, data=arr)
-            for key, value in {"format": FORMAT, "transitions": T, **attrs}.items():
-                f.attrs[key] = value if not isinstance(value, (dict, list)) else json.dumps(value)
+        with open(tmp, "wb") as out:
+            out.write(buffer.getbuffer())
 
 
 def check_episode(path: Path) -> int:

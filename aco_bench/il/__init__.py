@@ -1,0 +1,1 @@
+"""CILRS-style conditional imitation learning from any registered encoder."""

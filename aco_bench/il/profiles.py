@@ -1,0 +1,81 @@
+"""IL profiles: what ``aco-bench run --task il --profile NAME`` runs.
+
+Designed for the machine they target, not just shrunk (measured: ResNet-34 trains at ~25 img/s at
+88×200 on 2 CPU cores, a camera episode drives at ~100 env steps/s):
+
+- ``smoke`` (tests, < 5 min on 2 cores): resnet18 at 48×96, 2 demonstration episodes of the
+  straight suite, 2 epochs, 2 evaluation routes of the test town's straight suite.
+- ``quick`` (default on a CPU, one encoder × one fraction × 3 seeds < 60 min on 2 cores, pretraining
+  excluded): resnet34 at 88×200, 12 episodes (~10K transitions) of town01 with regular traffic
+  under the 4 training weathers, a fixed budget of 9,600 training images per run whatever the
+  fraction (so 10 % trains more epochs on less data, as in the paper), evaluation on 10 routes of
+  the test town (5 one-turn, 5 navigation with regular traffic) under the 2 test weathers.
+- ``paper`` (GPU): the paper's 50 episodes ≈ 40K transitions, 100 epochs, batch 128, all 25 routes
+  of the four CoRL2017 suites in the test town.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+from aco_bench.errors import UnknownNameError
+from aco_bench.world.camera import CameraConfig
+
+
+@dataclass(frozen=True)
+class EvalSet:
+    """Routes ``routes`` (indices) of ``scenario`` with traffic ``density`` (None: the scenario's)."""
+
+    scenario: str
+    routes: tuple[int, ...]
+    density: str | None = None
+
+
+@dataclass(frozen=True)
+class ILProfile:
+    name: str
+    arch: str
+    camera: CameraConfig
+    demo_scenario: str
+    demo_episodes: int
+    train_samples: int | None  # fixed image budget per run; None: ``epochs`` over the data
+    epochs: int | None
+    batch_size: int
+    eval_sets: tuple[EvalSet, ...]
+    pretrain_profile: str  # the encoder pretraining profile used when weights are missing
+    lr: float = 1e-4
+    weight_decay: float = 1e-4
+    extra: dict = field(default_factory=dict)
+
+    def samples(self, dataset_len: int) -> int:
+        return self.train_samples if self.train_samples is not None else int(self.epochs or 1) * dataset_len
+
+
+_ALL = tuple(range(25))
+
+PROFILES: dict[str, ILProfile] = {
+    "smoke": ILProfile(
+        name="smoke", arch="resnet18", camera=CameraConfig(width=96, height=48),
+        demo_scenario="town01-straight", demo_episodes=2, train_samples=None, epochs=2, batch_size=32,
+        eval_sets=(EvalSet("town02-straight", (0, 1)),), pretrain_profile="smoke"),
+    "quick": ILProfile(
+        name="quick", arch="resnet34", camera=CameraConfig(),
+        demo_scenario="town01-navigation-dynamic", demo_episodes=12, train_samples=9600, epochs=None,
+        batch_size=64,
+        eval_sets=(EvalSet("town02-one-turn", (0, 1, 2, 3, 4), "regular"),
+                   EvalSet("town02-navigation-dynamic", (0, 1, 2, 3, 4))),
+        pretrain_profile="quick"),
+    "paper": ILProfile(
+        name="paper", arch="resnet34", camera=CameraConfig(),
+        demo_scenario="town01-navigation-dynamic", demo_episodes=50, train_samples=None, epochs=100,
+        batch_size=128,
+        eval_sets=(EvalSet("town02-straight", _ALL), EvalSet("town02-one-turn", _ALL),
+                   EvalSet("town02-navigation", _ALL), EvalSet("town02-navigation-dynamic", _ALL)),
+        pretrain_profile="paper"),
+}
+
+
+def get_il_profile(name: str) -> ILProfile:
+    if name not in PROFILES:
+        raise UnknownNameError(f"unknown profile '{name}'; known profiles: {', '.join(PROFILES)}")
+    return PROFILES[name]

@@ -1,0 +1,1 @@
+"""The SQLite results store: runs and their evaluation episodes."""
