@@ -10,6 +10,11 @@ Prints progress lines, then as its last line one JSON object:
   camera_steps_per_s     env.step() per second with the 88x200 TinyRenderer camera, same traffic
   raw_render_fps         only getCameraImage of the same scene in a loop (the physical limit)
   camera_vs_render       camera_steps_per_s / raw_render_fps
+  highway_steps_per_s    HighwayEnv (aco-bench's contract, 88x200 image) steps/s on --highway-scenario,
+                         driven by the PID expert
+  highway_bare_steps_per_s  highway-env's own env with the same config (same speed settings), no image,
+                         a constant action, same run
+  highway_ratio          highway_steps_per_s / highway_bare_steps_per_s
 Targets: >= 2000 steps/s without a camera; >= 100 with it, and >= 0.7 x the raw render rate.
 """
 
@@ -111,19 +116,71 @@ def measure_camera(scenario: str, steps: int) -> dict[str, float]:
             "camera_vs_render": round(cam / raw_fps, 3)}
 
 
+def measure_highway(scenario: str, steps: int) -> dict[str, float]:
+    from aco_bench.envs import make_env
+    from aco_bench.highway.env import make_highway_env
+    from aco_bench.expert import PIDExpert, load_expert_settings
+
+    env = make_env(scenario)
+    expert = PIDExpert(load_expert_settings(), env)
+    total, done_steps, episode = 0.0, 0, 0
+    try:
+        while done_steps < steps:
+            obs, _ = env.reset(seed=episode, options={"route": episode % len(env.route_specs)})
+            expert.reset()
+            episode += 1
+            while done_steps < steps:
+                t0 = time.perf_counter()
+                obs, _, term, trunc, _ = env.step(expert.predict(obs))
+                total += time.perf_counter() - t0
+                done_steps += 1
+                if term or trunc:
+                    break
+        config, env_id = dict(env.hw_config), env.scenario.town.env_id
+    finally:
+        env.close()
+    for key in ("screen_width", "screen_height", "scaling"):
+        config.pop(key, None)
+    bare = make_highway_env(env_id, config)
+    bare_total, bare_steps, episode = 0.0, 0, 0
+    action = np.array([0.05, 0.0], np.float32)
+    try:
+        while bare_steps < steps:
+            bare.reset(seed=episode)
+            episode += 1
+            while bare_steps < steps:
+                t0 = time.perf_counter()
+                _, _, term, trunc, _ = bare.step(action)
+                bare_total += time.perf_counter() - t0
+                bare_steps += 1
+                if term or trunc or bare_steps % 300 == 0:
+                    break
+    finally:
+        bare.close()
+    hw, raw = done_steps / total, bare_steps / bare_total
+    return {"highway_scenario": scenario, "highway_steps_per_s": round(hw, 1),
+            "highway_bare_steps_per_s": round(raw, 1), "highway_ratio": round(hw / raw, 3)}
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--steps", type=int, default=4000)
     parser.add_argument("--camera-steps", type=int, default=600)
     parser.add_argument("--scenario", default="town01-navigation-dynamic")
+    parser.add_argument("--highway-scenario", default="highway:intersection")
+    parser.add_argument("--highway-steps", type=int, default=600)
+    parser.add_argument("--only-highway", action="store_true", help="Skip the town measurements.")
     args = parser.parse_args()
     if hasattr(os, "sched_setaffinity"):
         os.sched_setaffinity(0, {sorted(os.sched_getaffinity(0))[0]})  # one core
     result = {"scenario": args.scenario}
-    print(f"world: {args.steps} steps of {args.scenario} without a camera ...", file=sys.stderr)
-    result.update(measure_world(args.scenario, args.steps))
-    print(f"camera: {args.camera_steps} steps with the 88x200 camera ...", file=sys.stderr)
-    result.update(measure_camera(args.scenario, args.camera_steps))
+    if not args.only_highway:
+        print(f"world: {args.steps} steps of {args.scenario} without a camera ...", file=sys.stderr)
+        result.update(measure_world(args.scenario, args.steps))
+        print(f"camera: {args.camera_steps} steps with the 88x200 camera ...", file=sys.stderr)
+        result.update(measure_camera(args.scenario, args.camera_steps))
+    print(f"highway: {args.highway_steps} steps of {args.highway_scenario}, then highway-env bare ...", file=sys.stderr)
+    result.update(measure_highway(args.highway_scenario, args.highway_steps))
     print(json.dumps(result))
 
 

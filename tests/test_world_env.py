@@ -131,7 +131,9 @@ def test_scenarios_command_lists_towns_densities_suites() -> None:
     out = subprocess.run([sys.executable, "-m", "aco_bench", "scenarios"], capture_output=True, text=True, check=True).stdout
     lines = out.strip().splitlines()
     assert lines[0].split() == ["name", "town", "role", "density", "suite", "weathers"]
-    rows = [line.split() for line in lines[1:]]
+    every = [line.split() for line in lines[1:]]
+    rows = [r for r in every if not r[0].startswith("highway:")]
+    assert {r[0] for r in every if r[0].startswith("highway:")} >= {"highway:intersection", "highway:roundabout", "highway:merge"}
     assert {r[0] for r in rows} == set(scenario_files())
     assert {r[1] for r in rows} == {"town01", "town02"}
     assert {r[2] for r in rows} == {"train", "test"}

@@ -56,8 +56,8 @@ class DemoRequest:
 
 
 def demo_set_dir(request: DemoRequest, run_dir: str | os.PathLike[str] | None = None) -> Path:
-    """``<run dir>/demos/<scenario>-<hash>``."""
-    name = Path(request.scenario).stem
+    """``<run dir>/demos/<scenario>-<hash>`` (a family prefix's ``:`` becomes ``-``)."""
+    name = Path(request.scenario).stem.replace(":", "-")
     return run_root(run_dir) / "demos" / f"{name}-{content_hash(request.key())}"
 
 

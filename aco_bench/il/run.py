@@ -25,7 +25,7 @@ from aco_bench.errors import AcoBenchError, ConfigError
 from aco_bench.evaluate.runner import EpisodeRecord, evaluate_suite
 from aco_bench.evaluate.stats import SeedSummary, summarize_seeds
 from aco_bench.il.model import CILRS, CILRSPolicy
-from aco_bench.il.profiles import ILProfile, get_il_profile
+from aco_bench.il.profiles import ILProfile, eval_sets_for, get_il_profile
 from aco_bench.il.train import TrainConfig, train_cilrs
 from aco_bench.paths import run_root
 from aco_bench.results.store import ResultsStore, default_store_path
@@ -130,7 +130,7 @@ def _run_seed(req: ILRunRequest, profile: ILProfile, seed: int, device: torch.de
     if old is not None and old["status"] == "finished":
         return key, _seed_metrics(store.episodes(key)), True
     store.start_run(key, task="il", encoder=req.encoder, seed=seed, profile=profile.name, freeze=req.freeze,
-                    config=config, il_fraction=req.il_fraction, scenario=profile.demo_scenario,
+                    config=config, il_fraction=req.il_fraction, scenario=req.scenario or profile.demo_scenario,
                     encoder_hash=encoder.metadata["weights_hash"], code_version=__version__, device=str(device))
     try:
         torch.manual_seed(seed)
@@ -147,11 +147,11 @@ def _run_seed(req: ILRunRequest, profile: ILProfile, seed: int, device: torch.de
         records: list[EpisodeRecord] = []
         policy = CILRSPolicy(model, device)
         renderer = None
-        for es in profile.eval_sets:
+        for es in eval_sets_for(profile, req.scenario or profile.demo_scenario):
             env = make_env(es.scenario, camera=profile.camera, density=es.density)
             try:
                 renderer = env.renderer_name
-                records += evaluate_suite(env, policy, seed, es.routes)
+                records += evaluate_suite(env, policy, seed, es.routes, record_to=run_dir / "replays" / key)
             finally:
                 env.close()
         timings = {"demos_s": t_demos, "train_s": train_stats["train_s"], "eval_s": time.perf_counter() - t1,

@@ -10,12 +10,17 @@ Layout of the data folder (``scenarios/``):
 
 ``--scenario`` takes a registered name or the path of a scenario YAML file; a scenario's ``town``
 is a registered town name or a path (relative to the scenario file) to a town YAML file.
+
+Other scenario families register a name prefix in :data:`FAMILIES` (``highway:`` →
+:mod:`aco_bench.highway.scenarios`); their scenarios resolve through the same :func:`load_scenario`
+and are listed by :func:`list_scenarios` after the towns.
 """
 
 from __future__ import annotations
 
+import importlib
 from pathlib import Path
-from typing import Annotated, Literal, Union
+from typing import Annotated, Any, Literal, Union
 
 import pydantic
 
@@ -267,8 +272,25 @@ def load_suite(name: str) -> SuiteSpec:
     return suite
 
 
+# --------------------------------------------------------------------------- other families
+#: Scenario families besides the towns: name prefix → module providing ``scenario_names() -> list[str]``
+#: and ``load_scenario(name)`` (a scenario with the same attributes as :class:`Scenario`: ``name``,
+#: ``spec`` with role/density/suite/weathers/family, ``town.name``, ``suite``, ``routes()``).
+FAMILIES: dict[str, str] = {"highway:": "aco_bench.highway.scenarios"}
+
+
+def _family_module(ref: str) -> Any | None:
+    for prefix, module in FAMILIES.items():
+        if ref.startswith(prefix):
+            return importlib.import_module(module)
+    return None
+
+
 def load_scenario(ref: str) -> Scenario:
-    """Resolve a scenario by registered name or by the path of a scenario YAML file."""
+    """Resolve a scenario by registered name (of any family) or by the path of a scenario YAML file."""
+    family = _family_module(ref)
+    if family is not None:
+        return family.load_scenario(ref)
     if _looks_like_path(ref) or Path(ref).is_file():
         path = Path(ref)
         if not path.is_file():
@@ -284,5 +306,8 @@ def load_scenario(ref: str) -> Scenario:
 
 
 def list_scenarios() -> list[Scenario]:
-    """Every registered scenario, resolved (sorted by name)."""
-    return [load_scenario(str(p)) for _, p in sorted(scenario_files().items())]
+    """Every registered scenario, resolved: the towns (sorted by name), then each family's."""
+    towns = [load_scenario(str(p)) for _, p in sorted(scenario_files().items())]
+    others = [load_scenario(name) for module in FAMILIES.values()
+              for name in importlib.import_module(module).scenario_names()]
+    return towns + others
