@@ -96,7 +96,7 @@ def test_probe_tsne_writes_a_small_png(run_dir: Path, tmp_path: Path, capsys: py
 @pytest.mark.parametrize(
     "args, message",
     [
-        (["--corpus", "sim"], "world"),
+        (["--corpus", "/nowhere/videos"], "not 'synthetic', 'sim' or an existing folder"),
         (["--set", "bogus=1"], "unknown setting(s) bogus"),
         (["--set", "batch_size=7"], "divisible by bn_splits"),
         (["--method", "simclr"], "unknown pretraining method"),

@@ -28,11 +28,12 @@ def _threads(n: int) -> None:
 def pretrain_command(
     method: str = typer.Option(..., "--method", help="aco | moco | autoencoder"),
     corpus: str = typer.Option(
-        "synthetic", "--corpus",
-        help="Frame corpus: synthetic (procedural roads; the default until the sim exists), sim (world + expert; "
-        "not available yet) or DIR (a folder of driving videos sampled at 1 fps, or image sequences).",
+        "sim", "--corpus",
+        help="Frame corpus: sim (the noisy expert driving generated towns, never the test town, all weathers), "
+        "synthetic (procedural roads, seconds to make) or DIR (a folder of driving videos sampled at 1 fps, "
+        "or image sequences).",
     ),
-    labelled: str = typer.Option("synthetic", "--labelled", help="IDM labelled pairs: synthetic | sim"),
+    labelled: str = typer.Option("sim", "--labelled", help="IDM labelled pairs at 10 Hz with steering: sim | synthetic"),
     profile: str = typer.Option("quick", "--profile", help="smoke | quick | paper"),
     arch: str = typer.Option("resnet34", "--arch", help="resnet18 | resnet34 | resnet50"),
     device: str = typer.Option("auto", "--device", help="auto | cpu | cuda"),
@@ -71,7 +72,7 @@ def pretrain_command(
 def tsne_command(
     encoder: str = typer.Option(..., "--encoder", help="Encoder name, e.g. aco, moco, random, checkpoint:PATH."),
     out: Path = typer.Option(..., "--out", help="PNG to write."),
-    corpus: str = typer.Option("synthetic", "--corpus", help="synthetic | sim (held-out labelled drives) | DIR (labelled by the newest IDM)."),
+    corpus: str = typer.Option("sim", "--corpus", help="sim | synthetic (held-out labelled drives) | DIR (labelled by the newest IDM)."),
     profile: str = typer.Option("quick", "--profile", help="Profile giving the frame size and probe-set size."),
     arch: str = typer.Option("resnet34", "--arch", help="resnet18 | resnet34 | resnet50 | auto"),
     device: str = typer.Option("auto", "--device"),

@@ -75,6 +75,21 @@ class PairSource(Protocol):
         ...
 
 
+def drive_schedule(kind: str, role: str, n_drives: int, seconds: float, sample_hz: float, pair_dt: float,
+                   sim_hz: float) -> tuple[int, int]:
+    """Check the arguments of a simulated drive source; returns ``(gap, period)`` in sim steps:
+    the flow partner is ``gap`` steps later, and a pair is taken every ``period`` steps (1 except
+    for the corpus, which is sampled at ``sample_hz``)."""
+    if role not in ("corpus", "labelled", "probe"):
+        raise ConfigError(f"unknown role {role!r}; known: corpus, labelled, probe")
+    if n_drives < 1 or seconds <= 0:
+        raise ConfigError(f"{kind} corpus: n_drives >= 1 and seconds > 0 are needed")
+    steps = pair_dt * sim_hz
+    if abs(steps - round(steps)) > 1e-6 or round(steps) < 1:
+        raise ConfigError(f"{kind} corpus: pair_dt must be a multiple of {1 / sim_hz} s, got {pair_dt}")
+    return int(round(steps)), 1 if role != "corpus" else max(1, int(round(sim_hz / sample_hz)))
+
+
 def fit_frame(rgb: np.ndarray, size: Size) -> np.ndarray:
     """Centre-crop ``rgb`` (H, W, 3) to the aspect of ``size`` = (h, w), then area-resize; uint8 out."""
     h, w = size

@@ -24,8 +24,7 @@ import cv2
 import numpy as np
 from scipy.spatial import cKDTree
 
-from aco_bench.errors import ConfigError
-from aco_bench.pretrain.corpus import FramePair, Role, Size
+from aco_bench.pretrain.corpus import FramePair, Role, Size, drive_schedule
 
 SIM_HZ = 10.0  # simulation / labelled-pair rate [Hz]
 WHEELBASE = 2.7  # [m]
@@ -231,17 +230,9 @@ class SyntheticDrives:
     kind = "synthetic"
 
     def __init__(self, role: Role, n_drives: int, seconds: float, seed: int = 0, sample_hz: float = 1.0, pair_dt: float = 0.1) -> None:
-        if role not in _ROLE_CODE:
-            raise ConfigError(f"unknown role {role!r}")
-        if n_drives < 1 or seconds <= 0:
-            raise ConfigError("synthetic corpus: n_drives >= 1 and seconds > 0 are needed")
-        steps = pair_dt * SIM_HZ
-        if abs(steps - round(steps)) > 1e-6 or round(steps) < 1:
-            raise ConfigError(f"synthetic corpus: pair_dt must be a multiple of {1 / SIM_HZ} s, got {pair_dt}")
+        self._gap, self._period = drive_schedule(self.kind, role, n_drives, seconds, sample_hz, pair_dt, SIM_HZ)
         self.role, self.n_drives, self.seconds, self.seed = role, int(n_drives), float(seconds), int(seed)
         self.sample_hz, self.pair_dt = float(sample_hz), float(pair_dt)
-        self._gap = int(round(steps))
-        self._period = 1 if role != "corpus" else max(1, int(round(SIM_HZ / self.sample_hz)))
 
     def identity(self) -> dict[str, Any]:
         return {

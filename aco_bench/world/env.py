@@ -76,9 +76,10 @@ class TownEnv(gym.Env):
     def __init__(self, scenario: str | Scenario = "town01-navigation", *, camera: CameraConfig | None = CameraConfig(),
                  renderer: str = "tiny", weather: str | None = None, density: str | None = None,
                  cache_dir: str | Path | None = None, ego_params: EgoParams = EgoParams(),
-                 render_mode: str | None = None):
+                 render_mode: str | None = None, scene_seed: int = 0):
         """``camera=None`` gives a state-only world (no pybullet); ``weather`` fixes one preset for
-        every episode; ``density`` overrides the scenario's traffic density (empty/regular/dense)."""
+        every episode; ``density`` overrides the scenario's traffic density (empty/regular/dense);
+        ``scene_seed`` picks the town's look (building sizes and colours, trees), fixed per town."""
         super().__init__()
         self.scenario = scenario if isinstance(scenario, Scenario) else load_scenario(scenario)
         cache = None if cache_dir is None else Path(cache_dir)
@@ -99,7 +100,7 @@ class TownEnv(gym.Env):
         if camera is not None:
             from aco_bench.world.scene import TownScene  # pybullet only when a camera is asked for
 
-            self.scene = TownScene(self.network, camera, renderer=renderer, seed=0, cache_dir=cache)
+            self.scene = TownScene(self.network, camera, renderer=renderer, seed=scene_seed, cache_dir=cache)
         self.renderer_name = self.scene.renderer_name if self.scene is not None else "none"
         self.session = SumoSession(self.network)
         spaces = {

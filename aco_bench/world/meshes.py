@@ -12,7 +12,7 @@ What is built (all from :class:`~aco_bench.world.network.TownNetwork`, determini
   few trees and street lamps; traffic-light poles and housings (the lit lamps are dynamic bodies,
   see :class:`SignalHead`). The ground is not geometry (the scene paints it where nothing is drawn).
 
-Why it is shaped like this (measured, see docs/BENCHMARKS_camera.md): pybullet's TinyRenderer
+Why it is shaped like this (measured, see docs/CAMERA_PERF.md): pybullet's TinyRenderer
 pays ~0.15 µs per triangle even off screen, ~0.04 µs per pixel of each triangle's screen bounding
 box and ~0.11 µs per shaded pixel. Thin lines and kerb bands as geometry have screen bounding
 boxes as large as the road they lie on, so detail goes into one texture atlas (:class:`Atlas`)

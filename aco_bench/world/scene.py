@@ -4,7 +4,7 @@
 scenes can live in one process). Per step the environment calls :meth:`TownScene.update` with the
 ego pose, the SUMO actors and the traffic-light states, then :meth:`TownScene.render`.
 
-Where the time goes (measured, see docs/BENCHMARKS_camera.md): TinyRenderer pays per triangle
+Where the time goes (measured, see docs/CAMERA_PERF.md): TinyRenderer pays per triangle
 (~0.2 µs even off screen), per pixel of each triangle's screen bounding box (~0.04 µs) and per
 shaded pixel (~0.12 µs), hardly per body. Hence:
 
