@@ -41,9 +41,14 @@ def register(app: typer.Typer) -> None:
         envs: Optional[int] = typer.Option(None, "--envs", help="rl: parallel environments (default: the "
                                            "profile's; capped at the CPU count)."),
         resume: Optional[Path] = typer.Option(None, help="rl: continue from this PPO checkpoint (one seed)."),
+        record: str = typer.Option("failed", help="Rerun replays of evaluation episodes: failed | all | none "
+                                   "(RUN_DIR/replays/RUN_KEY, see `aco-bench replay`)."),
     ) -> None:
         """IL: demonstrations → encoder → CILRS per seed → test-town evaluation → the paper's Table 1 row.
         RL: encoder → PPO per seed, evaluated on fixed routes → route-completion curves and their PNG."""
+        from aco_bench.replay.record import set_record_policy
+
+        set_record_policy(record)
         if task == "rl":
             _run_rl(encoder, seeds, profile, device, freeze, run_dir, store, steps, envs, resume)
             return

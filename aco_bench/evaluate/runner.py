@@ -8,6 +8,7 @@ silently re-run.
 
 from __future__ import annotations
 
+import os
 import time
 import traceback
 from dataclasses import asdict, dataclass, field
@@ -111,15 +112,28 @@ def run_episode(env: TownEnv, policy: Policy, seed: int, route: int, weather: st
 
 
 def evaluate_suite(env: TownEnv, policy: Policy, seed: int, routes: Iterable[int] | None = None,
-                   weathers: list[str] | None = None, progress: Callable[[EpisodeRecord], None] | None = None
+                   weathers: list[str] | None = None, progress: Callable[[EpisodeRecord], None] | None = None,
+                   record_to: str | os.PathLike[str] | None = None, record: str | None = None
                    ) -> list[EpisodeRecord]:
     """Drive ``routes`` (default: all of the suite) once each; route *k* gets weather ``k mod len``
-    of ``weathers`` (default: the scenario's split) and episode seed ``seed * 1000 + k``."""
+    of ``weathers`` (default: the scenario's split) and episode seed ``seed * 1000 + k``.
+
+    With ``record_to`` (a folder, e.g. ``RUN_DIR/replays/RUN_KEY``), episodes are written there as
+    rerun recordings (:mod:`aco_bench.replay`): ``record`` = ``failed`` (default, or
+    ``$ACO_BENCH_RECORD``) | ``all`` | ``none``."""
+    recorder = None
+    if record_to is not None:
+        from aco_bench.replay.record import EpisodeRecorder
+
+        recorder = EpisodeRecorder(record_to, record)
     weathers = weathers or env.weathers
     out = []
     for k in (routes if routes is not None else range(len(env.route_specs))):
-        record, _ = run_episode(env, policy, seed * 1000 + k, k, weathers[k % len(weathers)])
-        out.append(record)
+        rec, trace = run_episode(env, policy, seed * 1000 + k, k, weathers[k % len(weathers)],
+                                 trace=recorder is not None and recorder.enabled)
+        if recorder is not None:
+            recorder.maybe_write(env, rec, trace)
+        out.append(rec)
         if progress is not None:
-            progress(record)
+            progress(rec)
     return out

@@ -201,9 +201,13 @@ def train_ppo(profile: RLProfile, encoder: LoadedEncoder, *, seed: int, freeze: 
         policy = SB3Policy(model, profile.action)
         eval_time = [0.0]
 
+        # Replays (RUN_DIR/replays/RUN_KEY, as for IL): every evaluation drives the same routes with
+        # the same seeds, so each one overwrites the last and the files left match the final episodes.
+        replays = out_dir.parent.parent / "replays" / out_dir.name
+
         def evaluate() -> list[EpisodeRecord]:
             t0 = time.perf_counter()
-            records = evaluate_suite(eval_env, policy, profile.eval_seed, profile.eval_routes)
+            records = evaluate_suite(eval_env, policy, profile.eval_seed, profile.eval_routes, record_to=replays)
             eval_time[0] += time.perf_counter() - t0
             return records
 
