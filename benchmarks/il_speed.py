@@ -9,7 +9,8 @@ alternating rounds so that a noisy neighbour hurts both alike:
                           collate, forward, backward, Adam)
   backbone_samples_per_s  the same training step on one batch already in memory
   ratio                   train_samples_per_s / backbone_samples_per_s (target >= 0.8)
-  eval_steps_per_s        env.step() per second of the test town with the CILRS policy deciding
+  eval_steps_per_s        steps per second of the test town with the CILRS policy deciding
+                          (its inference included)
   env_steps_per_s         the same env, routes and seeds, with a constant action instead
   eval_ratio              eval_steps_per_s / env_steps_per_s
 
@@ -50,15 +51,14 @@ def _train_rate(model: CILRS, optim: torch.optim.Optimizer, batches, n: int) -> 
 
 
 def _drive_rate(env, act, steps: int) -> float:
-    """env.step() per second over ``steps`` steps of the first routes (resets excluded)."""
+    """Decisions + env.step() per second over ``steps`` steps of the first routes (resets excluded)."""
     done, t, route = 0, 0.0, 0
     while done < steps:
         obs, _ = env.reset(seed=route, options={"route": route})
         route += 1
         while done < steps:
-            a = act(obs)
             t0 = time.perf_counter()
-            obs, _, term, trunc, _ = env.step(a)
+            obs, _, term, trunc, _ = env.step(act(obs))
             t += time.perf_counter() - t0
             done += 1
             if term or trunc:

@@ -155,6 +155,7 @@ def test_main_job_smoke_aco_from_a_clean_run_dir(tmp_path: Path) -> None:
     assert len(rows) == 2 and all(r["encoder"] == "aco" and r["episodes"] == 2 for r in rows)
 
 
+@pytest.mark.slow  # minutes on 2 cores; run with `pytest -m slow`
 def test_ctrl_c_marks_interrupted_and_the_same_command_resumes(tmp_path: Path) -> None:
     run_dir = tmp_path / "runs"
     cmd = [sys.executable, "-m", "aco_bench", "run", "--encoder", "random", "--il-fraction", "1.0",

@@ -116,11 +116,14 @@ def test_dir_corpus_errors(tmp_path: Path) -> None:
         make_pair_source(str(tmp_path / "nope"), "corpus", prof, 0)
 
 
-def test_sim_corpus_says_what_is_missing() -> None:
-    with pytest.raises(AcoBenchError) as err:
-        sim_source("corpus", n_drives=1, seconds=1.0, seed=0, sample_hz=1.0, pair_dt=0.1)
-    msg = str(err.value)
-    assert "world" in msg and "expert" in msg and "--corpus synthetic" in msg and "--corpus DIR" in msg
+def test_sim_source_is_the_world_corpus_and_profiles_reach_it() -> None:
+    from aco_bench.world.corpus import SimDrives
+
+    src = sim_source("corpus", n_drives=3, seconds=12.0, seed=0, sample_hz=1.0, pair_dt=0.1)
+    assert isinstance(src, SimDrives) and src.kind == "sim" and src.approx_len() == 3 * 12
+    prof = get_profile("smoke")
+    made = make_pair_source("sim", "labelled", prof, 5)
+    assert made.identity()["n_drives"] == prof.labelled_drives and made.identity()["seed"] == 5
 
 
 def test_fit_frame_centre_crops_to_the_aspect() -> None:

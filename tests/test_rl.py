@@ -163,6 +163,7 @@ def test_main_job_rl_smoke(tmp_path: Path) -> None:
         load_checkpoint(out / "checkpoint.pt", load_encoder("random", arch="resnet50"))
 
 
+@pytest.mark.slow  # minutes on 2 cores; run with `pytest -m slow`
 def test_ctrl_c_marks_interrupted_and_the_same_command_resumes(tmp_path: Path) -> None:
     run_dir = tmp_path / "runs"
     cmd = [sys.executable, "-m", "aco_bench", "run", "--task", "rl", "--encoder", "random", "--profile", "smoke",

@@ -42,7 +42,8 @@ from aco_bench.errors import ConfigError  # noqa: E402
 from aco_bench.highway.scenarios import HighwayRoute, HighwayScenario, load_scenario  # noqa: E402
 from aco_bench.world.camera import CameraConfig  # noqa: E402
 from aco_bench.world.ego import EgoParams, EgoState, clip_action  # noqa: E402
-from aco_bench.world.env import LEADER_RANGE_M, LIGHT_RANGE_M, LOOKAHEAD_M, PEDESTRIAN_RANGE_M, STATE_FIELDS  # noqa: E402
+from aco_bench.world.env import (  # noqa: E402
+    LEADER_RANGE_M, LIGHT_RANGE_M, LOOKAHEAD_M, PEDESTRIAN_RANGE_M, STATE_FIELDS, draw_episode)
 from aco_bench.world.infractions import EpisodeJudge, StepOutcome  # noqa: E402
 from aco_bench.world.route import COMMAND_SWITCH_M, Command, Projection, Route  # noqa: E402
 from aco_bench.world.scenario import INFRACTIONS  # noqa: E402
@@ -235,23 +236,7 @@ class HighwayEnv(gym.Env):
     # ------------------------------------------------------------------ episode
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
         super().reset(seed=seed)
-        options = dict(options or {})
-        route_index = options.pop("route", None)
-        weather_name = options.pop("weather", None)
-        if options:
-            raise ValueError(f"unknown reset option(s): {sorted(options)}; known: route, weather")
-        if route_index is None:
-            route_index = int(self.np_random.integers(len(self.route_specs)))
-        if not 0 <= int(route_index) < len(self.route_specs):
-            raise ValueError(f"route index {route_index} out of range: the suite has {len(self.route_specs)} routes")
-        self.route_index = int(route_index)
-        hw_seed = int(self.np_random.integers(0, 2**31 - 1))
-        if weather_name is not None:
-            self.weather = load_weather(str(weather_name))
-        elif self._fixed_weather is not None:
-            self.weather = self._fixed_weather
-        else:
-            self.weather = load_weather(self.weathers[int(self.np_random.integers(len(self.weathers)))])
+        self.route_index, (hw_seed,), self.weather = draw_episode(self, options, 1)
         spec = self.route_specs[self.route_index]
         extra = {"destination": spec.destination} if self.scenario.town.name == "intersection" else {}
         self.hw.reset(seed=hw_seed, options={"config": extra} if extra else None)

@@ -141,12 +141,9 @@ def _run_seed(req: RLRunRequest, profile: RLProfile, seed: int, steps: int, n_en
 
 def plot_curves(store: ResultsStore, profile: str, path: Path) -> Path | None:
     """PNG of route completion vs env steps for every finished RL run of ``profile`` in the store:
-    one line per encoder (``(frozen)`` marked), the mean over seeds with a ±1 std band."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-    import numpy as np
+    one line per encoder (``(frozen)`` marked), the mean over seeds with a ±1 std band (drawn by
+    the report's :func:`~aco_bench.report.plots.curves_png`, so both figures look the same)."""
+    from aco_bench.report.plots import curves_png
 
     groups: dict[str, list[dict[int, float]]] = {}
     for r in store.runs(task="rl", status="finished", profile=profile):
@@ -156,23 +153,9 @@ def plot_curves(store: ResultsStore, profile: str, path: Path) -> Path | None:
             groups.setdefault(label, []).append(points)
     if not groups:
         return None
-    fig, ax = plt.subplots(figsize=(6.4, 4.0), dpi=120)
-    for label, seeds in sorted(groups.items()):
-        steps = sorted(set().union(*seeds))
-        vals = [[s[x] for s in seeds if x in s] for x in steps]
-        mean = np.array([np.mean(v) for v in vals]) * 100
-        std = np.array([np.std(v, ddof=1) if len(v) > 1 else 0.0 for v in vals]) * 100
-        line, = ax.plot(steps, mean, marker="o", ms=3, label=f"{label} ({len(seeds)} seed{'s' * (len(seeds) > 1)})")
-        ax.fill_between(steps, mean - std, mean + std, color=line.get_color(), alpha=0.2, linewidth=0)
-    ax.set_xlabel("environment steps")
-    ax.set_ylabel("route completion [%]")
-    ax.set_title(f"PPO, profile {profile}: mean ± std over seeds")
-    ax.grid(alpha=0.3)
-    ax.legend(fontsize=8)
-    fig.tight_layout()
+    png = curves_png(groups, f"PPO, profile {profile}: mean ± std over seeds")
     with atomic_path(path) as tmp:
-        fig.savefig(tmp, format="png")
-    plt.close(fig)
+        Path(tmp).write_bytes(png)
     return path
 
 

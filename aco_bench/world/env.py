@@ -68,6 +68,31 @@ def _light_class(ch: str | None) -> int:
     return 2
 
 
+def draw_episode(env: Any, options: dict[str, Any] | None, n_seeds: int) -> tuple[int, list[int], WeatherSpec]:
+    """The reset options every scenario family accepts, drawn from ``env.np_random`` in one order
+    (so the same seed gives the same episode): the route index (``options['route']`` or drawn),
+    ``n_seeds`` seeds for the family's simulators, then the weather (``options['weather']``, the
+    env's fixed one, or drawn from ``env.weathers``). ``env`` needs ``np_random``, ``route_specs``,
+    ``weathers`` and ``_fixed_weather``."""
+    options = dict(options or {})
+    route_index = options.pop("route", None)
+    weather_name = options.pop("weather", None)
+    if options:
+        raise ValueError(f"unknown reset option(s): {sorted(options)}; known: route, weather")
+    if route_index is None:
+        route_index = int(env.np_random.integers(len(env.route_specs)))
+    if not 0 <= int(route_index) < len(env.route_specs):
+        raise ValueError(f"route index {route_index} out of range: the suite has {len(env.route_specs)} routes")
+    seeds = [int(env.np_random.integers(0, 2**31 - 1)) for _ in range(n_seeds)]
+    if weather_name is not None:
+        weather = load_weather(str(weather_name))
+    elif env._fixed_weather is not None:
+        weather = env._fixed_weather
+    else:
+        weather = load_weather(env.weathers[int(env.np_random.integers(len(env.weathers)))])
+    return int(route_index), seeds, weather
+
+
 class TownEnv(gym.Env):
     """A SUMO town driven by one ego car; see the module docstring for the contract."""
 
@@ -133,24 +158,7 @@ class TownEnv(gym.Env):
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
         super().reset(seed=seed)
-        options = dict(options or {})
-        route_index = options.pop("route", None)
-        weather_name = options.pop("weather", None)
-        if options:
-            raise ValueError(f"unknown reset option(s): {sorted(options)}; known: route, weather")
-        if route_index is None:
-            route_index = int(self.np_random.integers(len(self.route_specs)))
-        if not 0 <= int(route_index) < len(self.route_specs):
-            raise ValueError(f"route index {route_index} out of range: the suite has {len(self.route_specs)} routes")
-        self.route_index = int(route_index)
-        sumo_seed = int(self.np_random.integers(0, 2**31 - 1))
-        scene_seed = int(self.np_random.integers(0, 2**31 - 1))
-        if weather_name is not None:
-            self.weather = load_weather(str(weather_name))
-        elif self._fixed_weather is not None:
-            self.weather = self._fixed_weather
-        else:
-            self.weather = load_weather(self.weathers[int(self.np_random.integers(len(self.weathers)))])
+        self.route_index, (sumo_seed, scene_seed), self.weather = draw_episode(self, options, 2)
         self.session.start(sumo_seed)
         self.route = self._route(self.route_index)
         x, y = self.route.start
