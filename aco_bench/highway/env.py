@@ -43,10 +43,9 @@ from aco_bench.highway.scenarios import HighwayRoute, HighwayScenario, load_scen
 from aco_bench.world.camera import CameraConfig  # noqa: E402
 from aco_bench.world.ego import EgoParams, EgoState, clip_action  # noqa: E402
 from aco_bench.world.env import (  # noqa: E402
-    LEADER_RANGE_M, LIGHT_RANGE_M, LOOKAHEAD_M, PEDESTRIAN_RANGE_M, STATE_FIELDS, draw_episode)
+    LEADER_RANGE_M, LIGHT_RANGE_M, LOOKAHEAD_M, PEDESTRIAN_RANGE_M, STATE_FIELDS, draw_episode, step_info)
 from aco_bench.world.infractions import EpisodeJudge, StepOutcome  # noqa: E402
 from aco_bench.world.route import COMMAND_SWITCH_M, Command, Projection, Route  # noqa: E402
-from aco_bench.world.scenario import INFRACTIONS  # noqa: E402
 from aco_bench.world.types import ActorState  # noqa: E402
 from aco_bench.world.weather import WeatherSpec, load_weather, weathers_for_split  # noqa: E402
 
@@ -410,20 +409,7 @@ class HighwayEnv(gym.Env):
         return np.clip(out, 0, 255).astype(np.uint8)
 
     def _info(self, outcome: StepOutcome, applied: np.ndarray, proj: Projection) -> dict[str, Any]:
-        assert self.ego is not None and self.judge is not None and self.route is not None
-        info: dict[str, Any] = {
-            "time_s": self.judge.t, "time_limit_s": self.judge.time_limit, "speed": self.ego.speed,
-            "command": int(self.route.command_at(self._s)), "route_completion": outcome.route_completion,
-            "distance_to_goal": outcome.distance_to_goal, "lateral_error": proj.lateral, "success": outcome.success,
-            "cause": outcome.cause, "infractions": outcome.counts, "collided_with": outcome.collided_with,
-            "at_fault_collisions": outcome.at_fault_collisions, "reward_terms": outcome.reward_terms,
-            "applied_action": applied, "ego_pose": (self.ego.x, self.ego.y, self.ego.yaw),
-            "route_index": self.route_index, "weather": self.weather.name if self.weather is not None else None,
-            "highway_crashed": bool(self._vehicle.crashed),
-        }
-        for name in INFRACTIONS:
-            info[name] = outcome.flags[name]
-        return info
+        return {**step_info(self, outcome, applied, proj), "highway_crashed": bool(self._vehicle.crashed)}
 
     # ------------------------------------------------------------------ access for the expert and tests
     @property

@@ -12,7 +12,7 @@ import os
 import time
 from dataclasses import asdict, dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, Protocol
 
 import torch
 
@@ -68,7 +68,14 @@ def _validate(req: ILRunRequest) -> ILProfile:
     return get_il_profile(req.profile)
 
 
-def ensure_encoder_weights(encoder: str, profile: ILProfile, device: str, run_dir, progress: bool) -> None:
+class PretrainNeeds(Protocol):
+    """What :func:`ensure_encoder_weights` reads of a downstream profile (IL or RL)."""
+
+    arch: str
+    pretrain_profile: str
+
+
+def ensure_encoder_weights(encoder: str, profile: PretrainNeeds, device: str, run_dir, progress: bool) -> None:
     """Pretrain ``aco``/``moco``/``autoencoder`` with the profile's pretraining profile if missing."""
     entry, _, _ = parse_encoder_name(encoder)
     if entry.name not in PRETRAINED_METHODS:

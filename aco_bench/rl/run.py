@@ -82,7 +82,7 @@ def run_rl(req: RLRunRequest) -> RLRunResult:
     profile, steps, n_envs = validate(req)
     device = resolve_device(req.device)
     run_dir = run_root(req.run_dir)
-    ensure_encoder_weights(req.encoder, profile, req.device, run_dir, req.progress)  # type: ignore[arg-type]
+    ensure_encoder_weights(req.encoder, profile, req.device, run_dir, req.progress)
     store = ResultsStore(req.store or default_store_path(run_dir))
     keys, per_seed, reused = [], [], []
     for seed in req.seeds:

@@ -93,7 +93,7 @@ def prepare_artefacts(cells: list[dict[str, Any]], device: str, run_dir: str, pr
         enc_key = ("encoder", c["encoder"], profile.arch, profile.pretrain_profile)
         if enc_key not in seen:
             seen.add(enc_key)
-            ensure_encoder_weights(c["encoder"], profile, device, Path(run_dir), progress)  # type: ignore[arg-type]
+            ensure_encoder_weights(c["encoder"], profile, device, Path(run_dir), progress)
     return time.perf_counter() - t0
 
 

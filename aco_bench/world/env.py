@@ -68,6 +68,35 @@ def _light_class(ch: str | None) -> int:
     return 2
 
 
+def step_info(env: Any, outcome: StepOutcome, applied: np.ndarray, proj: Any) -> dict[str, Any]:
+    """The ``info`` dict every scenario family returns from ``step`` (see docs/WORLD.md): the judge's
+    outcome, the applied action and the ego's pose. ``env`` needs ``ego``, ``judge``, ``route``,
+    ``route_index``, ``weather`` and the arc length ``_s`` [m]."""
+    assert env.ego is not None and env.judge is not None and env.route is not None
+    info: dict[str, Any] = {
+        "time_s": env.judge.t,
+        "time_limit_s": env.judge.time_limit,
+        "speed": env.ego.speed,
+        "command": int(env.route.command_at(env._s)),
+        "route_completion": outcome.route_completion,
+        "distance_to_goal": outcome.distance_to_goal,
+        "lateral_error": proj.lateral,
+        "success": outcome.success,
+        "cause": outcome.cause,
+        "infractions": outcome.counts,
+        "collided_with": outcome.collided_with,
+        "at_fault_collisions": outcome.at_fault_collisions,
+        "reward_terms": outcome.reward_terms,
+        "applied_action": applied,
+        "ego_pose": (env.ego.x, env.ego.y, env.ego.yaw),
+        "route_index": env.route_index,
+        "weather": env.weather.name if env.weather is not None else None,
+    }
+    for name in INFRACTIONS:
+        info[name] = outcome.flags[name]
+    return info
+
+
 def draw_episode(env: Any, options: dict[str, Any] | None, n_seeds: int) -> tuple[int, list[int], WeatherSpec]:
     """The reset options every scenario family accepts, drawn from ``env.np_random`` in one order
     (so the same seed gives the same episode): the route index (``options['route']`` or drawn),
@@ -280,29 +309,7 @@ class TownEnv(gym.Env):
         return obs
 
     def _info(self, outcome: StepOutcome, applied: np.ndarray, proj) -> dict[str, Any]:
-        assert self.ego is not None and self.judge is not None and self.route is not None
-        info: dict[str, Any] = {
-            "time_s": self.judge.t,
-            "time_limit_s": self.judge.time_limit,
-            "speed": self.ego.speed,
-            "command": int(self.route.command_at(self._s)),
-            "route_completion": outcome.route_completion,
-            "distance_to_goal": outcome.distance_to_goal,
-            "lateral_error": proj.lateral,
-            "success": outcome.success,
-            "cause": outcome.cause,
-            "infractions": outcome.counts,
-            "collided_with": outcome.collided_with,
-            "at_fault_collisions": outcome.at_fault_collisions,
-            "reward_terms": outcome.reward_terms,
-            "applied_action": applied,
-            "ego_pose": (self.ego.x, self.ego.y, self.ego.yaw),
-            "route_index": self.route_index,
-            "weather": self.weather.name if self.weather is not None else None,
-        }
-        for name in INFRACTIONS:
-            info[name] = outcome.flags[name]
-        return info
+        return step_info(self, outcome, applied, proj)
 
     # ------------------------------------------------------------------ access for the expert and tests
     @property
