@@ -12,6 +12,9 @@ longitudinal:
   kd: 0.02
   max_throttle: 0.8
   coast_band: 0.3      # [m/s] over-speed that is coasted rather than braked
+  standstill_brake: 0.0  # brake held once stopped. 0: the ego cannot roll (no slopes), so a held
+                         # brake carries no information, and it taught CILRS "speed 0 => brake":
+                         # the policy never started (docs/BENCHMARKS.md, validity)
 speeds:
   cruise_mps: 7.0      # [m/s] target on straight roads, capped by the speed limit
   limit_factor: 0.95   # fraction of the lane's speed limit never exceeded

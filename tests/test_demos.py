@@ -13,6 +13,7 @@ from pathlib import Path
 import h5py
 import numpy as np
 import pytest
+import torch
 
 from aco_bench.demos.collect import DemoRequest, collect_demos, demo_set_dir
 from aco_bench.demos.dataset import DemoDataset, nested_episode_subset
@@ -77,6 +78,17 @@ def test_dataset_items_and_nested_fractions(demo_set: Path) -> None:
     assert nested_episode_subset(entries, 0.1, seed=3) == subsets[0]  # reproducible
     with pytest.raises(ValueError, match="fraction"):
         nested_episode_subset(entries, 0.0, seed=0)
+
+
+def test_label_means_per_command(demo_set: Path) -> None:
+    ds = DemoDataset(demo_set)
+    means = ds.label_means()
+    items = [ds[i] for i in range(len(ds))]
+    for c, mean in means.items():
+        acts = torch.stack([it["action"] for it in items if int(it["command"]) == c])
+        np.testing.assert_allclose(mean, acts.mean(0).numpy(), atol=1e-5)
+    assert set(means) == {int(it["command"]) for it in items}
+    ds.close()
 
 
 def test_corrupt_file_is_named_or_skipped(demo_set: Path, tmp_path: Path) -> None:

@@ -52,15 +52,20 @@ def test_expert_stops_at_red_and_goes_on_green() -> None:
         stopped_at = None
         for step in range(1500):
             libsumo.trafficlight.setRedYellowGreenState(light.tls_id, ("r" if step < 500 else "G") * n)
-            obs, _, term, trunc, info = env.step(expert.predict(obs))
+            action = expert.predict(obs)
+            obs, _, term, trunc, info = env.step(action)
             if step == 499:
                 stopped_at = (env.ego.speed, light.s - env.route_s - 2.25)  # speed, bumper-to-line gap
+                held = action.copy()
             if term or trunc:
                 break
     finally:
         env.close()
     speed, gap = stopped_at
     assert speed < 0.05 and 0.0 < gap < 3.0, stopped_at
+    # Standing at the red light, the expert neither accelerates nor holds the brake (standstill_brake 0:
+    # the ego cannot roll), and the ego stays put.
+    assert held[1] == 0.0 and held[2] == 0.0, held
     assert info["cause"] == "success" and info["infractions"]["red_light"] == 0
 
 

@@ -10,11 +10,15 @@ import tempfile
 import time
 from pathlib import Path
 
+import numpy as np
 import pytest
 import torch
 
+from aco_bench.demos.dataset import DemoDataset
 from aco_bench.encoders.registry import load_encoder
-from aco_bench.il.model import CILRS
+from aco_bench.il.diagnose import GROUPS
+from aco_bench.il.model import CILRS, BrakeThreshold
+from aco_bench.il.profiles import get_il_profile
 from aco_bench.il.train import LOSS_WEIGHTS, TrainConfig, cilrs_loss, train_cilrs
 from aco_bench.results.store import ResultsStore
 
@@ -44,6 +48,39 @@ def test_outputs_and_only_the_active_branch_learns(encoder) -> None:
         grads = [p.grad for p in branch.parameters()]
         active = any(g is not None and g.abs().sum() > 0 for g in grads)
         assert active == (k == 2)
+
+
+def test_output_bias_starts_each_branch_at_its_label_means(encoder) -> None:
+    model = CILRS(encoder).eval()
+    means = {1: np.array([-0.3, 0.2, 0.04], np.float32), 3: np.array([0.0, 0.6, 0.0], np.float32)}
+    default = model.branches[0][-1].bias.clone()
+    model.init_output_bias(means)
+    last = model.branches[1][-1]
+    with torch.no_grad():  # zero hidden input: the output is the bias alone
+        out = last(torch.zeros(1, last.in_features))[0]
+    assert float(torch.tanh(out[0])) == pytest.approx(-0.3, abs=1e-5)
+    assert torch.sigmoid(out[1:]).tolist() == pytest.approx([0.2, 0.04], abs=1e-5)
+    brake_3 = torch.sigmoid(model.branches[3][-1].bias[2].detach())
+    assert float(brake_3) == pytest.approx(0.02, abs=1e-6)  # clipped away from sigmoid's asymptote
+    assert torch.equal(model.branches[0][-1].bias, default)  # a command without labels is left alone
+
+
+def test_brake_threshold_zeroes_only_small_brakes() -> None:
+    class Fixed:
+        def __init__(self, a):
+            self.a = np.asarray(a, np.float32)
+
+        def predict(self, obs):
+            return self.a
+
+    inner = Fixed([0.1, 0.3, 0.049])
+    out = BrakeThreshold(inner, 0.05).predict({})
+    assert out.tolist() == pytest.approx([0.1, 0.3, 0.0]) and inner.a[2] == pytest.approx(0.049)  # no aliasing
+    assert BrakeThreshold(Fixed([0.0, 0.0, 0.05]), 0.05).predict({})[2] == pytest.approx(0.05)
+    assert BrakeThreshold(Fixed([0.0, 0.0, 0.01]), 0.0).predict({})[2] == pytest.approx(0.01)
+    with pytest.raises(ValueError, match="brake threshold"):
+        BrakeThreshold(inner, 1.5)
+    assert get_il_profile("quick").brake_threshold == 0.0  # off: measured, it did not help (BENCHMARKS.md)
 
 
 def test_loss_weights_match_hand_computation(encoder) -> None:
@@ -76,17 +113,21 @@ def test_training_resumes_from_the_last_epoch(tmp_path: Path, encoder) -> None:
     ckpt = tmp_path / "ck.pt"
     torch.manual_seed(0)
     full = CILRS(load_encoder("random", arch="resnet18", seed=0))
-    train_cilrs(full, ds, TrainConfig(train_samples=24, batch_size=4, seed=3), tmp_path / "full.pt",
+    train_cilrs(full, ds, TrainConfig(train_samples=24, batch_size=4, seed=3, head_lr=1e-3), tmp_path / "full.pt",
                 torch.device("cpu"), progress=False)
     torch.manual_seed(0)
     part = CILRS(load_encoder("random", arch="resnet18", seed=0))
-    train_cilrs(part, ds, TrainConfig(train_samples=8, batch_size=4, seed=3), ckpt, torch.device("cpu"),
+    train_cilrs(part, ds, TrainConfig(train_samples=8, batch_size=4, seed=3, head_lr=1e-3), ckpt, torch.device("cpu"),
                 progress=False)  # "killed" after epoch 0
     state = torch.load(ckpt, weights_only=True)
     assert state["epoch"] == 0
+    # Two Adam groups: the backbone at lr, the fresh heads at head_lr.
+    groups = state["optim"]["param_groups"]
+    assert [g["lr"] for g in groups] == [1e-4, 1e-3]
+    assert len(groups[0]["params"]) == len(list(part.backbone.parameters()))
     torch.manual_seed(123)  # a resumed process starts from a different RNG state: the checkpoint decides
     resumed = CILRS(load_encoder("random", arch="resnet18", seed=0))
-    stats = train_cilrs(resumed, ds, TrainConfig(train_samples=24, batch_size=4, seed=3), ckpt,
+    stats = train_cilrs(resumed, ds, TrainConfig(train_samples=24, batch_size=4, seed=3, head_lr=1e-3), ckpt,
                         torch.device("cpu"), progress=False)
     assert stats["epochs"] == 3 and torch.load(ckpt, weights_only=True)["epoch"] == 2
     for (k, a), b in zip(full.state_dict().items(), resumed.state_dict().values()):
@@ -153,6 +194,16 @@ def test_main_job_smoke_aco_from_a_clean_run_dir(tmp_path: Path) -> None:
     table = _cli("results", "--run-dir", str(run_dir), "--format", "json")
     rows = json.loads(table.stdout)
     assert len(rows) == 2 and all(r["encoder"] == "aco" and r["episodes"] == 2 for r in rows)
+    # The CILRS probe reads a run back: every training frame falls in exactly one group.
+    probe = _cli("probe", "cilrs", runs[0]["run_key"], "--run-dir", str(run_dir), "--format", "json",
+                 "--per-group", "8", timeout=300)
+    assert probe.returncode == 0, probe.stderr[-2000:]
+    report = json.loads(probe.stdout)
+    cfg = json.loads(runs[0]["config"])
+    subset = DemoDataset(run_dir / "demos" / cfg["demos"], fraction=0.1, seed=0)
+    assert list(report) == list(GROUPS) and sum(e["frames"] for e in report.values()) == len(subset)
+    moving = report["moving"]
+    assert moving["probed"] == 8 and set(moving["l1"]) == {"steer", "throttle", "brake"}
 
 
 @pytest.mark.slow  # minutes on 2 cores; run with `pytest -m slow`

@@ -1,4 +1,4 @@
-"""``aco-bench pretrain``, ``aco-bench probe tsne`` and ``aco-bench encoders list``."""
+"""``aco-bench pretrain``, ``aco-bench probe tsne|cilrs`` and ``aco-bench encoders list``."""
 
 from __future__ import annotations
 
@@ -104,6 +104,31 @@ def tsne_command(
     typer.echo(json.dumps(rep))
 
 
+def cilrs_probe_command(
+    run_key: str = typer.Argument(..., help="An IL run's key (`aco-bench results` lists them)."),
+    per_group: int = typer.Option(200, "--per-group", help="Frames probed per group."),
+    fmt: str = typer.Option("table", "--format", help="table | json"),
+    run_dir: Optional[Path] = typer.Option(None, "--run-dir"),
+    store: Optional[Path] = typer.Option(None, "--store", help="Results database (default RUN_DIR/results.sqlite)."),
+    threads: int = typer.Option(0, "--threads"),
+) -> None:
+    """A trained CILRS policy's outputs against the expert's labels on its own training frames:
+    standing starts, standing while the expert goes or waits, moving."""
+    from aco_bench.il.diagnose import action_probe, format_probe, load_run_model
+    from aco_bench.results.store import ResultsStore, default_store_path
+
+    if fmt not in ("table", "json"):
+        raise typer.BadParameter(f"--format must be table or json, got {fmt!r}")
+    _threads(threads)
+    rd = run_root(run_dir)
+    model, dataset = load_run_model(ResultsStore(store or default_store_path(rd)), run_key, rd)
+    try:
+        report = action_probe(model, dataset, per_group=per_group)
+    finally:
+        dataset.close()
+    typer.echo(json.dumps(report) if fmt == "json" else format_probe(report))
+
+
 def _dir_probe(corpus: str, prof: "Profile", seed: int, rd: Path, device: str, quiet: bool) -> tuple["PairArrays", "np.ndarray"]:
     """Frames from a folder, labelled by the newest IDM whose frame size matches the profile."""
     from aco_bench.encoders.backbones import resolve_device
@@ -140,8 +165,9 @@ def list_command(run_dir: Optional[Path] = typer.Option(None, "--run-dir")) -> N
 
 def register(app: typer.Typer) -> None:
     app.command("pretrain", help="Pretrain an encoder: corpus → flow → IDM → pseudo labels → ACO / MoCo / autoencoder.")(pretrain_command)
-    probe = typer.Typer(help="Probes of encoder features.", no_args_is_help=True)
+    probe = typer.Typer(help="Probes of encoder features and trained policies.", no_args_is_help=True)
     probe.command("tsne")(tsne_command)
+    probe.command("cilrs")(cilrs_probe_command)
     app.add_typer(probe, name="probe")
     encoders = typer.Typer(help="The encoder registry.", no_args_is_help=True)
     encoders.command("list")(list_command)

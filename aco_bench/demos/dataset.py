@@ -75,6 +75,10 @@ class DemoDataset(Dataset):
             self._files[k] = f
         return f
 
+    def episode_start(self, k: int) -> int:
+        """Flat index of the first frame of episode ``k`` of this subset."""
+        return int(self._starts[k])
+
     def locate(self, index: int) -> tuple[int, int]:
         """(episode number in this subset, frame within it) of a flat index."""
         if not 0 <= index < len(self):
@@ -91,6 +95,19 @@ class DemoDataset(Dataset):
             "command": torch.tensor(int(f["command"][t]), dtype=torch.int64),
             "action": torch.from_numpy(np.asarray(f["action_clean"][t], np.float32)),
         }
+
+    def label_means(self) -> dict[int, np.ndarray]:
+        """Mean clean action (steer, throttle, brake), shape (3,), per command present in the subset."""
+        sums: dict[int, np.ndarray] = {}
+        counts: dict[int, int] = {}
+        for e in self.episodes:
+            with h5py.File(self.folder / e.file, "r") as f:
+                cmd, act = f["command"][:].astype(int), f["action_clean"][:].astype(np.float64)
+            for c in np.unique(cmd):
+                sel = cmd == c
+                sums[int(c)] = sums.get(int(c), 0.0) + act[sel].sum(axis=0)
+                counts[int(c)] = counts.get(int(c), 0) + int(sel.sum())
+        return {c: (sums[c] / counts[c]).astype(np.float32) for c in sorted(sums)}
 
     def __getstate__(self) -> dict:  # h5py handles do not cross process boundaries
         state = dict(self.__dict__)

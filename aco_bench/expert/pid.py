@@ -20,6 +20,7 @@ from aco_bench.world.types import ActorState
 DT = 0.1  # [s] control period
 HALF_LENGTH = 2.25  # [m] ego centre to front bumper
 MAX_STEER_RAD = 0.6  # front-wheel angle at |steer| = 1 (EgoParams.max_steer)
+STOPPED_MPS = 0.01  # [m/s] below this the ego stands (it cannot roll: no slopes, no reversing)
 DEADLOCK_S = 6.0  # [s] after which the expert goes when everyone around it stands still
 # [s] constant-velocity predictions of nearby actors (pedestrians further: they walk into stopped cars)
 PREDICT_TIMES = {"vehicle": (0.0, 0.5, 1.0, 1.5, 2.0, 2.5), "pedestrian": (0.0, 0.5, 1.0, 1.5, 2.0, 2.5, 3.0, 3.5, 4.0)}
@@ -175,7 +176,8 @@ class PIDExpert:
         lon = self.settings.longitudinal
         if target < 0.05:
             self._lon.reset()
-            return np.array([steer, 0.0, 1.0 if v < 1.0 else 0.6], np.float32)
+            brake = lon.standstill_brake if v < STOPPED_MPS else (1.0 if v < 1.0 else 0.6)
+            return np.array([steer, 0.0, brake], np.float32)
         err = target - v
         u = self._lon(err)
         if u >= 0.0:

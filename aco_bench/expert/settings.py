@@ -31,6 +31,7 @@ class LongitudinalGains(StrictModel):
     kd: NonNeg
     max_throttle: pydantic.confloat(gt=0.0, le=1.0)  # type: ignore[valid-type]
     coast_band: NonNeg  # [m/s]
+    standstill_brake: pydantic.confloat(ge=0.0, le=1.0)  # type: ignore[valid-type]  # brake once stopped
 
 
 class Speeds(StrictModel):

@@ -8,6 +8,12 @@ backbone features → speed head FC 256 → FC 256 → 1 (predicted speed)
 Dropout 0.5 in the branches. Only the branch of each sample's command produces its action, so
 only that branch gets gradient from it. Outputs: steer = tanh (−1..1), throttle and brake =
 sigmoid (0..1); the speed head predicts speed / ``speed_scale``.
+
+:meth:`CILRS.init_output_bias` starts each branch's output biases at its command's label means
+(an initialisation, not a post-processing: nothing touches the outputs afterwards). Without it the
+outputs start at sigmoid(0) = 0.5, and a CPU-sized run (hundreds of Adam steps at lr 1e-4) never
+walks the brake, with its loss weight 0.05, down from there: measured, the `quick` policy braked
+0.15–0.39 everywhere (labels: 0.04) and never set off (docs/BENCHMARKS.md, validity).
 """
 
 from __future__ import annotations
@@ -46,6 +52,18 @@ class CILRS(nn.Module):
         self.speed_head = _mlp([d, 256, 256, 1], dropout)
         self.frozen = False
 
+    @torch.no_grad()
+    def init_output_bias(self, label_means: dict[int, "np.ndarray"]) -> None:  # noqa: F821
+        """Set branch ``c``'s output biases so that, at zero input, it outputs ``label_means[c]``
+        (steer, throttle, brake; clipped to [0.02, 0.98] in the squashed range). Commands without
+        labels keep PyTorch's default bias."""
+        for c, mean in label_means.items():
+            m = torch.as_tensor(mean, dtype=torch.float32)
+            steer = torch.atanh(m[0].clamp(-0.96, 0.96))
+            p = m[1:].clamp(0.02, 0.98)
+            last = self.branches[int(c)][-1]
+            last.bias.copy_(torch.cat([steer.view(1), torch.log(p / (1 - p))]))
+
     def freeze_backbone(self) -> None:
         """Keep the backbone fixed (no gradients) and in eval mode (batch-norm statistics frozen)."""
         self.frozen = True
@@ -72,6 +90,27 @@ class CILRS(nn.Module):
         raw = outs[torch.arange(outs.shape[0], device=outs.device), command.long()]
         action = torch.cat([torch.tanh(raw[:, :1]), torch.sigmoid(raw[:, 1:])], dim=1)
         return action, self.speed_head(feats).squeeze(1)
+
+
+class BrakeThreshold:
+    """A named output rule around any ``predict(obs) -> action`` policy: brake below ``threshold`` is
+    set to 0 (coiltraine's CoILAgent rule, brake < 0.05 → 0). A sigmoid brake never outputs exactly
+    0, and with 8 m/s² at full brake even 0.02 costs 0.16 m/s², about the ego's whole rolling
+    resistance: measured, a CILRS policy that had learned the cruise throttle (0.085) still slowed to
+    a stop with its 0.024 residual brake — yet evaluated on the same checkpoint with and without
+    it, route completion was 35.2 % vs 36.7 %, so no shipped profile turns it on. It is part of the
+    IL profile (``brake_threshold``), so it is in every run's stored config; 0 disables it."""
+
+    def __init__(self, policy, threshold: float):
+        if not 0.0 <= threshold < 1.0:
+            raise ValueError(f"brake threshold must be in [0, 1), got {threshold}")
+        self.policy, self.threshold = policy, float(threshold)
+
+    def predict(self, obs: dict) -> "np.ndarray":  # noqa: F821
+        action = self.policy.predict(obs).copy()
+        if action[2] < self.threshold:
+            action[2] = 0.0
+        return action
 
 
 class CILRSPolicy:

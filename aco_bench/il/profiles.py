@@ -9,7 +9,9 @@ Designed for the machine they target, not just shrunk (measured: ResNet-34 train
   excluded): resnet34 at 64×128 (the quick pretraining's frame size; 2.1× fewer pixels than
   88×200, so 2.1× more images in the same time), 12 episodes (~10K transitions) of town01 with
   regular traffic under the 4 training weathers, a fixed budget of 24,000 training images per run
-  whatever the fraction (so 10 % trains more epochs on less data, as in the paper), evaluation on
+  whatever the fraction (so 10 % trains more epochs on less data, as in the paper), in batches of
+  32 (750 Adam steps; batch 64 was 8 % faster per image but 375 steps left the heads untrained:
+  docs/BENCHMARKS.md, validity), the paper's lr 1e-4 throughout, evaluation on
   10 routes of the test town (5 one-turn, 5 navigation with regular traffic) under the 2 test
   weathers.
 - ``paper`` (GPU): the paper's 50 episodes ≈ 40K transitions, 100 epochs, batch 128, all 25 routes
@@ -53,6 +55,8 @@ class ILProfile:
     pretrain_profile: str  # the encoder pretraining profile used when weights are missing
     lr: float = 1e-4
     weight_decay: float = 1e-4
+    head_lr: float | None = None  # the fresh heads' Adam lr (None: lr, as in the paper)
+    brake_threshold: float = 0.0  # evaluation: brake below this → 0 (il.model.BrakeThreshold); 0 = off
     extra: dict = field(default_factory=dict)
 
     def samples(self, dataset_len: int) -> int:
@@ -69,7 +73,7 @@ PROFILES: dict[str, ILProfile] = {
     "quick": ILProfile(
         name="quick", arch="resnet34", camera=CameraConfig(width=128, height=64),
         demo_scenario="town01-navigation-dynamic", demo_episodes=12, train_samples=24000, epochs=None,
-        batch_size=64,
+        batch_size=32,
         eval_sets=(EvalSet("town02-one-turn", (0, 1, 2, 3, 4), "regular"),
                    EvalSet("town02-navigation-dynamic", (0, 1, 2, 3, 4))),
         pretrain_profile="quick"),

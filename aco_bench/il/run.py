@@ -24,7 +24,7 @@ from aco_bench.encoders.registry import load_encoder, parse_encoder_name
 from aco_bench.errors import AcoBenchError, ConfigError
 from aco_bench.evaluate.runner import EpisodeRecord, evaluate_suite
 from aco_bench.evaluate.stats import SeedSummary, summarize_seeds
-from aco_bench.il.model import CILRS, CILRSPolicy
+from aco_bench.il.model import CILRS, BrakeThreshold, CILRSPolicy
 from aco_bench.il.profiles import ILProfile, eval_sets_for, get_il_profile
 from aco_bench.il.train import TrainConfig, train_cilrs
 from aco_bench.paths import run_root
@@ -32,7 +32,7 @@ from aco_bench.results.store import ResultsStore, default_store_path
 from aco_bench.utils.io import content_hash
 from aco_bench.envs import make_env
 
-RECIPE = 1  # bump when training or evaluation changes what a run means
+RECIPE = 3  # bump when training or evaluation changes what a run means
 PRETRAINED_METHODS = ("aco", "moco", "autoencoder")
 
 
@@ -145,14 +145,17 @@ def _run_seed(req: ILRunRequest, profile: ILProfile, seed: int, device: torch.de
         if req.freeze:
             model.freeze_backbone()
         dataset = DemoDataset(demos, fraction=req.il_fraction, seed=0)
+        model.init_output_bias(dataset.label_means())  # before any resume: a checkpoint overrides it
         cfg = TrainConfig(train_samples=profile.samples(len(dataset)), batch_size=profile.batch_size,
-                          lr=profile.lr, weight_decay=profile.weight_decay, seed=seed)
+                          lr=profile.lr, weight_decay=profile.weight_decay, seed=seed, head_lr=profile.head_lr)
         ckpt = run_dir / "il" / key / "checkpoint.pt"
         train_stats = train_cilrs(model, dataset, cfg, ckpt, device, progress=req.progress)
         dataset.close()
         t1 = time.perf_counter()
         records: list[EpisodeRecord] = []
-        policy = CILRSPolicy(model, device)
+        policy: CILRSPolicy | BrakeThreshold = CILRSPolicy(model, device)
+        if profile.brake_threshold > 0:  # a named output rule, stored with the profile in the run's config
+            policy = BrakeThreshold(policy, profile.brake_threshold)
         renderer = None
         for es in eval_sets_for(profile, req.scenario or profile.demo_scenario):
             env = make_env(es.scenario, camera=profile.camera, density=es.density)
@@ -179,4 +182,6 @@ def format_row(req: ILRunRequest, result: ILRunResult) -> str:
     return ("| encoder | IL fraction | seeds | success rate % (mean ± std [95% CI]) | route completion % |\n"
             "| --- | --- | --- | --- | --- |\n"
             f"| {req.encoder}{' (frozen)' if req.freeze else ''} | {req.il_fraction:g} | {len(req.seeds)} | "
-            f"{result.success.fmt(100)} | {result.route_completion.fmt(100)} |")
+            f"{result.success.fmt(100)} | {result.route_completion.fmt(100)} |"
+            + (f"\n(policy output rule: brake < {get_il_profile(req.profile).brake_threshold:g} → 0)"
+               if get_il_profile(req.profile).brake_threshold > 0 else ""))

@@ -29,9 +29,10 @@ class TrainConfig:
 
     train_samples: int  # images seen in total (epochs follow from the dataset size)
     batch_size: int = 128
-    lr: float = 1e-4
+    lr: float = 1e-4  # backbone (and heads unless head_lr is set)
     weight_decay: float = 1e-4
     seed: int = 0
+    head_lr: float | None = None  # speed module, join, branches, speed head; None: lr
 
     def schedule(self, n: int) -> tuple[int, int]:
         """(epochs, steps in the last epoch) for a dataset of ``n`` samples."""
@@ -60,8 +61,11 @@ def train_cilrs(model: CILRS, dataset: Dataset, cfg: TrainConfig, ckpt: Path, de
                 progress: bool = True) -> dict[str, float]:
     """Train ``model`` in place (resuming from ``ckpt`` if present); returns timing figures."""
     model.to(device)
-    params = [p for p in model.parameters() if p.requires_grad]
-    optim = torch.optim.Adam(params, lr=cfg.lr, weight_decay=cfg.weight_decay)
+    backbone = {id(p) for p in model.backbone.parameters()}
+    groups = [{"params": [p for p in model.parameters() if p.requires_grad and id(p) in backbone], "lr": cfg.lr},
+              {"params": [p for p in model.parameters() if p.requires_grad and id(p) not in backbone],
+               "lr": cfg.head_lr if cfg.head_lr is not None else cfg.lr}]
+    optim = torch.optim.Adam([g for g in groups if g["params"]], weight_decay=cfg.weight_decay)
     epochs, last_steps = cfg.schedule(len(dataset))
     start_epoch, history = 0, []
     if ckpt.is_file():
