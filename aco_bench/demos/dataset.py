@@ -96,13 +96,18 @@ class DemoDataset(Dataset):
             "action": torch.from_numpy(np.asarray(f["action_clean"][t], np.float32)),
         }
 
+    def episode_arrays(self, k: int, *names: str) -> tuple[np.ndarray, ...]:
+        """Whole datasets ``names`` (e.g. ``"speed"``, ``"action_clean"``) of episode ``k``, in order."""
+        f = self._file(k)
+        return tuple(f[n][:] for n in names)
+
     def label_means(self) -> dict[int, np.ndarray]:
         """Mean clean action (steer, throttle, brake), shape (3,), per command present in the subset."""
         sums: dict[int, np.ndarray] = {}
         counts: dict[int, int] = {}
-        for e in self.episodes:
-            with h5py.File(self.folder / e.file, "r") as f:
-                cmd, act = f["command"][:].astype(int), f["action_clean"][:].astype(np.float64)
+        for k in range(len(self.episodes)):
+            cmd, act = self.episode_arrays(k, "command", "action_clean")
+            cmd, act = cmd.astype(int), act.astype(np.float64)
             for c in np.unique(cmd):
                 sel = cmd == c
                 sums[int(c)] = sums.get(int(c), 0.0) + act[sel].sum(axis=0)

@@ -19,14 +19,13 @@ import json
 from pathlib import Path
 from typing import Any
 
-import h5py
 import numpy as np
 import torch
 
 from aco_bench.demos.dataset import DemoDataset
-from aco_bench.encoders.registry import load_encoder, parse_encoder_name
 from aco_bench.errors import ConfigError
 from aco_bench.il.model import CILRS
+from aco_bench.il.run import load_run_encoder
 from aco_bench.results.store import ResultsStore
 
 STANDING_MPS = 0.2  # [m/s]
@@ -38,9 +37,8 @@ COMPONENTS = ("steer", "throttle", "brake")
 def frame_groups(dataset: DemoDataset) -> dict[str, np.ndarray]:
     """Flat dataset indices of each group in :data:`GROUPS`."""
     out: dict[str, list[np.ndarray]] = {g: [] for g in GROUPS}
-    for k, e in enumerate(dataset.episodes):
-        with h5py.File(dataset.folder / e.file, "r") as f:
-            speed, action = f["speed"][:], f["action_clean"][:]
+    for k in range(len(dataset.episodes)):
+        speed, action = dataset.episode_arrays(k, "speed", "action_clean")
         idx = np.arange(len(speed))
         standing = speed < STANDING_MPS
         start = standing & (idx < START_FRAMES)
@@ -90,9 +88,7 @@ def load_run_model(store: ResultsStore, run_key: str, run_dir: Path) -> tuple[CI
     ckpt = run_dir / "il" / run_key / "checkpoint.pt"
     if not ckpt.is_file():
         raise ConfigError(f"run {run_key} has no checkpoint at {ckpt}")
-    entry, _, _ = parse_encoder_name(cfg["encoder"])
-    options = {"seed": int(cfg["seed"])} if "seed" in entry.options else {}
-    encoder = load_encoder(cfg["encoder"], arch=cfg["profile"]["arch"], device="cpu", run_dir=run_dir, **options)
+    encoder = load_run_encoder(cfg["encoder"], cfg["profile"]["arch"], int(cfg["seed"]), "cpu", run_dir)
     if encoder.metadata["weights_hash"] != cfg["encoder_hash"]:
         raise ConfigError(f"run {run_key} was trained from {cfg['encoder']} weights {cfg['encoder_hash']}, but "
                           f"{cfg['encoder']} now resolves to {encoder.metadata['weights_hash']} under {run_dir}")

@@ -20,7 +20,7 @@ from aco_bench import __version__
 from aco_bench.demos.collect import DemoRequest, collect_demos
 from aco_bench.demos.dataset import DemoDataset
 from aco_bench.encoders.backbones import resolve_device
-from aco_bench.encoders.registry import load_encoder, parse_encoder_name
+from aco_bench.encoders.registry import LoadedEncoder, load_encoder, parse_encoder_name
 from aco_bench.errors import AcoBenchError, ConfigError
 from aco_bench.evaluate.runner import EpisodeRecord, evaluate_suite
 from aco_bench.evaluate.stats import SeedSummary, summarize_seeds
@@ -124,11 +124,16 @@ def _seed_metrics(episodes: list[dict[str, Any]] | list[EpisodeRecord]) -> dict[
             "route_completion": sum(float(r["route_completion"]) for r in rows) / n, "episodes": len(rows)}
 
 
+def load_run_encoder(name: str, arch: str, seed: int, device: torch.device | str, run_dir: Path) -> LoadedEncoder:
+    """The encoder one IL seed trains from; encoders with a ``seed`` option (``random``) get the run's seed."""
+    entry, _, _ = parse_encoder_name(name)
+    options = {"seed": seed} if "seed" in entry.options else {}
+    return load_encoder(name, arch=arch, device=device, run_dir=run_dir, **options)
+
+
 def _run_seed(req: ILRunRequest, profile: ILProfile, seed: int, device: torch.device, run_dir: Path,
               demos: Path, store: ResultsStore, t_demos: float) -> tuple[str, dict[str, Any], bool]:
-    entry, _, _ = parse_encoder_name(req.encoder)
-    options = {"seed": seed} if "seed" in entry.options else {}
-    encoder = load_encoder(req.encoder, arch=profile.arch, device=device, run_dir=run_dir, **options)
+    encoder = load_run_encoder(req.encoder, profile.arch, seed, device, run_dir)
     config = {"recipe": RECIPE, "task": "il", "encoder": req.encoder, "encoder_hash": encoder.metadata["weights_hash"],
               "il_fraction": req.il_fraction, "seed": seed, "profile": asdict(profile), "freeze": req.freeze,
               "demos": demos.name, "device_type": device.type}
@@ -179,9 +184,9 @@ def _run_seed(req: ILRunRequest, profile: ILProfile, seed: int, device: torch.de
 
 def format_row(req: ILRunRequest, result: ILRunResult) -> str:
     """The paper's Table 1 row for this cell (success and route completion in %)."""
+    threshold = get_il_profile(req.profile).brake_threshold
     return ("| encoder | IL fraction | seeds | success rate % (mean ± std [95% CI]) | route completion % |\n"
             "| --- | --- | --- | --- | --- |\n"
             f"| {req.encoder}{' (frozen)' if req.freeze else ''} | {req.il_fraction:g} | {len(req.seeds)} | "
             f"{result.success.fmt(100)} | {result.route_completion.fmt(100)} |"
-            + (f"\n(policy output rule: brake < {get_il_profile(req.profile).brake_threshold:g} → 0)"
-               if get_il_profile(req.profile).brake_threshold > 0 else ""))
+            + (f"\n(policy output rule: brake < {threshold:g} → 0)" if threshold > 0 else ""))
