@@ -1,5 +1,6 @@
-"""``aco-bench nightly`` on the smoke suite (its cells are the session's smoke sweep, reused from the
-store): an unchanged rerun passes, a planted regression fails, a baseline of another version is refused."""
+"""``aco-bench nightly`` on the smoke suite (its cells are the session's smoke sweep, reused from that
+sweep's store via ``--store``): an unchanged rerun passes, a planted regression fails, a baseline of
+another version is refused; the default store is one per code fingerprint."""
 
 from __future__ import annotations
 
@@ -10,7 +11,8 @@ from pathlib import Path
 
 import pytest
 
-from aco_bench.paths import scenarios_dir
+from aco_bench.paths import FINGERPRINTED, code_fingerprint, scenarios_dir
+from aco_bench.report.nightly import default_store, load_suite
 from smoke_sweep import smoke_sweep
 
 SUITE = scenarios_dir() / "nightly" / "smoke.yaml"
@@ -18,7 +20,8 @@ SUITE = scenarios_dir() / "nightly" / "smoke.yaml"
 
 def _nightly(run_dir: Path, baseline: Path, summary: Path, *extra: str) -> subprocess.CompletedProcess:
     return subprocess.run([sys.executable, "-m", "aco_bench", "nightly", "--suite", str(SUITE), "--baseline",
-                           str(baseline), "--summary", str(summary), "--run-dir", str(run_dir), *extra],
+                           str(baseline), "--summary", str(summary), "--run-dir", str(run_dir),
+                           "--store", str(run_dir / "results.sqlite"), *extra],
                           capture_output=True, text=True, timeout=600)
 
 
@@ -78,3 +81,21 @@ def test_baseline_of_another_version_is_refused(setup) -> None:
     proc = _nightly(run_dir, other, tmp / "s4.md")
     assert proc.returncode == 2 and "edited since the baseline" in proc.stderr
     assert not (tmp / "s3.md").exists()
+
+
+def test_default_store_is_one_per_code_fingerprint(tmp_path: Path) -> None:
+    # a code edit gives another fingerprint, hence another default store: the cells are re-measured
+    for folder, _ in FINGERPRINTED:
+        (tmp_path / folder).mkdir()
+    (tmp_path / "aco_bench" / "train.py").write_text("lr = 1e-4\n")
+    (tmp_path / "expert" / "default.yaml").write_text("noise: 0.1\n")
+    (tmp_path / "README.md").write_text("not code\n")
+    first = code_fingerprint(tmp_path)
+    (tmp_path / "README.md").write_text("docs change\n")
+    assert code_fingerprint(tmp_path) == first
+    (tmp_path / "aco_bench" / "train.py").write_text("lr = 1e-3\n")
+    second = code_fingerprint(tmp_path)
+    (tmp_path / "expert" / "default.yaml").write_text("noise: 0.2\n")
+    assert len({first, second, code_fingerprint(tmp_path)}) == 3
+    suite, _ = load_suite(SUITE)
+    assert default_store(suite, tmp_path) == tmp_path / "nightly" / f"smoke-v1-code-{code_fingerprint()}.sqlite"

@@ -24,25 +24,28 @@ def register(app: typer.Typer) -> None:
         device: str = typer.Option("auto", help="auto | cpu | cuda."),
         run_dir: Optional[Path] = typer.Option(None, help="Run directory (default ./runs); cached artefacts "
                                                "and finished cells are reused."),
-        store: Optional[Path] = typer.Option(None, help="Results database (default RUN_DIR/results.sqlite)."),
+        store: Optional[Path] = typer.Option(None, help="Results database (default RUN_DIR/nightly/SUITE-vN-code-FP"
+                                             ".sqlite: one per code fingerprint, so code changes are re-measured; "
+                                             "cells finished in a given store are reused as they are)."),
     ) -> None:
         """Exit 1 on a regression (or a missing figure), 0 otherwise; 2 on bad input."""
-        from aco_bench.paths import run_root
+        from aco_bench.paths import code_fingerprint, run_root
         from aco_bench.report import nightly as nt
-        from aco_bench.results.store import ResultsStore, default_store_path
+        from aco_bench.results.store import ResultsStore
         from aco_bench.sweep import SweepRequest, run_sweep
 
         s, suite_path = nt.load_suite(suite)
         base = None if update_baseline else nt.load_baseline(baseline, s)  # refuse a wrong baseline first
         root = run_root(run_dir)
-        store_path = Path(store or default_store_path(root))
+        store_path = Path(store) if store else nt.default_store(s, root)
         result = run_sweep(SweepRequest(tuple(nt.suite_cells(s)), workers=workers, device=device, run_dir=root,
                                         store=store_path), echo=typer.echo)
         current = {"cells": nt.collect_results(s, ResultsStore(store_path)),
                    "benchmarks": {} if skip_benchmarks else nt.run_benchmarks(s)}
         done = sum(o.status == "done" for o in result.outcomes)
         note = (f"Cells: {done} run tonight, {sum(o.status == 'skipped' for o in result.outcomes)} reused from the "
-                f"store, {len(result.failed)} failed.")
+                f"store, {len(result.failed)} failed. Store `{store_path.name}`, code fingerprint "
+                f"{code_fingerprint()}.")
         if update_baseline:
             if result.failed:
                 typer.secho("refusing to write a baseline: some cells failed", err=True)

@@ -10,6 +10,10 @@ sweep machinery, compared with a committed baseline (``reports/nightly-baseline.
   beyond ``speed_tolerance`` (relative).
 - A baseline of another suite (name, version, or an edited definition with the same version) is
   refused, naming the difference; ``--update-baseline`` rewrites it atomically.
+- Cells are measured afresh whenever the code changes: the default results store is one per suite
+  version and :func:`aco_bench.paths.code_fingerprint` (``RUN_DIR/nightly/SUITE-vN-code-FP.sqlite``),
+  so an unchanged rerun reuses tonight's cells and any edit to the code re-runs them. Cached
+  artefacts (demonstrations, pretrained encoders) are reused by content hash as everywhere.
 """
 
 from __future__ import annotations
@@ -29,7 +33,7 @@ import pydantic
 
 from aco_bench.config import StrictModel, load_yaml_model
 from aco_bench.errors import ConfigError
-from aco_bench.paths import data_root, scenarios_dir
+from aco_bench.paths import code_fingerprint, data_root, run_root, scenarios_dir
 from aco_bench.results.store import ResultsStore
 from aco_bench.utils.io import atomic_write_json, atomic_write_text, content_hash
 
@@ -106,6 +110,11 @@ def load_suite(suite: str | os.PathLike[str]) -> tuple[NightlySuite, Path]:
 
 
 # ---------------------------------------------------------------------------- measuring
+def default_store(suite: NightlySuite, run_dir: str | os.PathLike[str] | None = None) -> Path:
+    """The results store of this suite version measured with this code (see the module docstring)."""
+    return run_root(run_dir) / "nightly" / f"{suite.name}-v{suite.version}-code-{code_fingerprint()}.sqlite"
+
+
 def suite_cells(suite: NightlySuite):
     from aco_bench.sweep.cells import expand_cells
 
@@ -245,7 +254,8 @@ def _speed(suite: NightlySuite, cell: str, metric: str, base: list[float] | None
 # ---------------------------------------------------------------------------- baseline files
 def baseline_payload(suite: NightlySuite, current: dict[str, Any]) -> dict[str, Any]:
     return {"format": BASELINE_FORMAT, "suite": suite.name, "version": suite.version,
-            "fingerprint": suite.fingerprint(), "created": dt.datetime.now(dt.timezone.utc).isoformat(),
+            "fingerprint": suite.fingerprint(), "code": code_fingerprint(),
+            "created": dt.datetime.now(dt.timezone.utc).isoformat(),
             **current}
 
 
@@ -294,12 +304,20 @@ def verdict_table(verdicts: list[Verdict]) -> str:
     return "\n".join(rows)
 
 
+def _shown(path: Path) -> str:
+    """``path`` relative to the data root when inside it (summaries are committed), else as given."""
+    try:
+        return Path(path).resolve().relative_to(data_root().resolve()).as_posix()
+    except ValueError:
+        return str(path)
+
+
 def summary_markdown(suite: NightlySuite, suite_path: Path, baseline_path: Path, verdicts: list[Verdict],
                      failed: bool, sweep_note: str) -> str:
     bad = [v for v in verdicts if v.status in ("regression", "missing")]
     head = (f"# Nightly `{suite.name}` v{suite.version}: {'REGRESSION' if failed else 'pass'}\n\n"
-            f"{dt.datetime.now(dt.timezone.utc).strftime('%Y-%m-%d %H:%M UTC')}; suite `{suite_path}`, baseline "
-            f"`{baseline_path}`; profile `{suite.profile}`, encoders {', '.join(suite.encoders)}, IL fractions "
+            f"{dt.datetime.now(dt.timezone.utc).strftime('%Y-%m-%d %H:%M UTC')}; suite `{_shown(suite_path)}`, baseline "
+            f"`{_shown(baseline_path)}`; profile `{suite.profile}`, encoders {', '.join(suite.encoders)}, IL fractions "
             f"{', '.join(f'{f:g}' for f in suite.il_fractions)}, seeds {', '.join(map(str, suite.seeds))}. "
             f"{sweep_note}\n\n{len(bad)} of {len(verdicts)} figures regressed or missing. Quality: success rate "
             "and route completion in %, episodes pooled over seeds; a regression is a drop beyond the tolerance "

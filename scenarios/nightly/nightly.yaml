@@ -1,10 +1,10 @@
 # The nightly regression suite (aco-bench nightly --suite nightly), sized for one CPU night on 2 cores:
-# 2 encoders × 2 IL fractions × 2 seeds = 8 CILRS runs of the `quick` profile (~20 min each, pretraining
+# 2 encoders × 2 IL fractions × 2 seeds = 8 CILRS runs of the `quick` profile (~14 min each alone on 2 cores, pretraining
 # of `aco` reused from the run directory after the first night) + the world speed benchmark.
 # Bump `version` whenever anything here changes, then regenerate reports/nightly-baseline.json with
 # `aco-bench nightly --update-baseline` (a baseline of another version is refused).
 name: nightly
-version: 1
+version: 2  # v2: longer world_speed measurement (v1 timed 2,000 SUMO steps, < 1 s, and swung 42 % between back-to-back runs)
 description: random vs aco at 10 % and 100 % of the demonstrations, quick profile, seeds 0 and 1
 task: il
 profile: quick
@@ -19,6 +19,6 @@ confidence: 0.95
 bootstrap_reps: 5000
 benchmarks:
   - name: world_speed
-    command: [python, benchmarks/world_speed.py, --steps, "2000", --camera-steps, "300", --highway-steps, "100"]
+    command: [python, benchmarks/world_speed.py, --steps, "20000", --camera-steps, "1000", --highway-steps, "300"]
     metrics: [no_camera_steps_per_s, camera_steps_per_s, highway_steps_per_s]
     timeout_s: 900
