@@ -98,4 +98,4 @@ def test_default_store_is_one_per_code_fingerprint(tmp_path: Path) -> None:
     (tmp_path / "expert" / "default.yaml").write_text("noise: 0.2\n")
     assert len({first, second, code_fingerprint(tmp_path)}) == 3
     suite, _ = load_suite(SUITE)
-    assert default_store(suite, tmp_path) == tmp_path / "nightly" / f"smoke-v1-code-{code_fingerprint()}.sqlite"
+    assert default_store(suite, tmp_path, second) == tmp_path / "nightly" / f"smoke-v1-code-{second}.sqlite"

@@ -37,7 +37,8 @@ def register(app: typer.Typer) -> None:
         s, suite_path = nt.load_suite(suite)
         base = None if update_baseline else nt.load_baseline(baseline, s)  # refuse a wrong baseline first
         root = run_root(run_dir)
-        store_path = Path(store) if store else nt.default_store(s, root)
+        code = code_fingerprint()  # once: the store, the summary and the baseline name the same code
+        store_path = store or nt.default_store(s, root, code)
         result = run_sweep(SweepRequest(tuple(nt.suite_cells(s)), workers=workers, device=device, run_dir=root,
                                         store=store_path), echo=typer.echo)
         current = {"cells": nt.collect_results(s, ResultsStore(store_path)),
@@ -45,12 +46,12 @@ def register(app: typer.Typer) -> None:
         done = sum(o.status == "done" for o in result.outcomes)
         note = (f"Cells: {done} run tonight, {sum(o.status == 'skipped' for o in result.outcomes)} reused from the "
                 f"store, {len(result.failed)} failed. Store `{store_path.name}`, code fingerprint "
-                f"{code_fingerprint()}.")
+                f"{code}.")
         if update_baseline:
             if result.failed:
                 typer.secho("refusing to write a baseline: some cells failed", err=True)
                 raise typer.Exit(1)
-            nt.write_baseline(baseline, nt.baseline_payload(s, current))
+            nt.write_baseline(baseline, nt.baseline_payload(s, current, code))
             typer.echo(f"baseline written: {baseline} (suite {s.name} v{s.version})")
             return
         assert base is not None

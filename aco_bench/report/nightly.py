@@ -33,7 +33,7 @@ import pydantic
 
 from aco_bench.config import StrictModel, load_yaml_model
 from aco_bench.errors import ConfigError
-from aco_bench.paths import code_fingerprint, data_root, run_root, scenarios_dir
+from aco_bench.paths import data_root, run_root, scenarios_dir
 from aco_bench.results.store import ResultsStore
 from aco_bench.utils.io import atomic_write_json, atomic_write_text, content_hash
 
@@ -110,9 +110,10 @@ def load_suite(suite: str | os.PathLike[str]) -> tuple[NightlySuite, Path]:
 
 
 # ---------------------------------------------------------------------------- measuring
-def default_store(suite: NightlySuite, run_dir: str | os.PathLike[str] | None = None) -> Path:
-    """The results store of this suite version measured with this code (see the module docstring)."""
-    return run_root(run_dir) / "nightly" / f"{suite.name}-v{suite.version}-code-{code_fingerprint()}.sqlite"
+def default_store(suite: NightlySuite, run_dir: str | os.PathLike[str] | None, code: str) -> Path:
+    """The results store of this suite version measured with the code of fingerprint ``code``
+    (:func:`aco_bench.paths.code_fingerprint`; see the module docstring)."""
+    return run_root(run_dir) / "nightly" / f"{suite.name}-v{suite.version}-code-{code}.sqlite"
 
 
 def suite_cells(suite: NightlySuite):
@@ -252,9 +253,9 @@ def _speed(suite: NightlySuite, cell: str, metric: str, base: list[float] | None
 
 
 # ---------------------------------------------------------------------------- baseline files
-def baseline_payload(suite: NightlySuite, current: dict[str, Any]) -> dict[str, Any]:
+def baseline_payload(suite: NightlySuite, current: dict[str, Any], code: str) -> dict[str, Any]:
     return {"format": BASELINE_FORMAT, "suite": suite.name, "version": suite.version,
-            "fingerprint": suite.fingerprint(), "code": code_fingerprint(),
+            "fingerprint": suite.fingerprint(), "code": code,
             "created": dt.datetime.now(dt.timezone.utc).isoformat(),
             **current}
 
